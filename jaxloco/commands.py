@@ -1,0 +1,244 @@
+"""Velocity commands: sampling, and the paper's global velocity tracking.
+
+A command is ``[vx, vy, yaw_rate]`` (m/s, m/s, rad/s). Two modes:
+
+* ``"global"`` (the paper, section "Global Velocity Tracking"): the linear velocity is sampled
+  in the world frame and held; each step the policy sees it in the robot's heading frame,
+  ``c_t = [R(yaw)^T W_v_cmd ; w_cmd]``. Turning away from the commanded direction changes the
+  base-frame command, so the robot cannot collect the tracking reward by walking around
+  difficult terrain.
+* ``"local"`` (legged_gym's default): the sampled command is already base-frame and is observed
+  as is.
+
+The rotation is the heading (yaw) only, not the full base orientation: commands are horizontal,
+and roll or pitch of the trunk should not shrink them. The yaw rate is about the world z axis
+and is the same in both frames.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from jaxloco import _validate, frames
+
+__all__ = [
+    "MODES",
+    "CommandConfig",
+    "PAPER_COMMANDS",
+    "sample_command",
+    "resample_where",
+    "world_to_local_command",
+    "local_to_world_command",
+    "command_observation",
+]
+
+MODES = ("global", "local")
+"""The command modes: ``"global"`` (world-frame command, the paper) or ``"local"`` (base frame)."""
+
+
+def _check_mode(fn: str, mode: str) -> str:
+    if mode not in MODES:
+        raise ValueError(f"{fn}: argument 'mode' must be one of {MODES}; got {mode!r}")
+    return mode
+
+
+@dataclasses.dataclass(frozen=True)
+class CommandConfig:
+    """How commands are sampled and read (hashable: usable as a static argument of ``jit``).
+
+    Defaults follow legged_gym's ``LeggedRobotCfg.commands`` (ranges ``lin_vel_x = lin_vel_y =
+    [-1, 1]`` m/s, ``ang_vel_yaw = [-1, 1]`` rad/s, ``resampling_time = 10`` s, and
+    ``_resample_commands`` zeroing linear commands of norm ``<= 0.2`` m/s), the framework the paper
+    trains in; the paper does not list its ranges. legged_gym's heading mode (yaw rate computed
+    from a sampled heading) is not implemented: the yaw rate is sampled directly, as legged_gym
+    does with ``heading_command = False``.
+
+    Attributes:
+      lin_vel_x: ``(low, high)`` m/s, forward velocity (world x in global mode, base x in local).
+      lin_vel_y: ``(low, high)`` m/s, lateral velocity.
+      yaw_rate: ``(low, high)`` rad/s, turning rate about the vertical axis.
+      mode: ``"global"`` (the paper) or ``"local"``.
+      resampling_time: s, how long a command is held before the environment draws a new one.
+      zero_below: m/s; a sampled linear command with ``|(vx, vy)| <= zero_below`` is set to
+        ``(0, 0)`` so that the robot also learns to stand (legged_gym: 0.2). ``0`` disables it. The
+        yaw rate is never zeroed.
+    """
+
+    lin_vel_x: tuple[float, float] = (-1.0, 1.0)
+    lin_vel_y: tuple[float, float] = (-1.0, 1.0)
+    yaw_rate: tuple[float, float] = (-1.0, 1.0)
+    mode: str = "global"
+    resampling_time: float = 10.0
+    zero_below: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("lin_vel_x", "lin_vel_y", "yaw_rate"):
+            rng = tuple(float(v) for v in getattr(self, name))
+            if len(rng) != 2 or not rng[0] <= rng[1]:
+                raise ValueError(
+                    f"CommandConfig: argument '{name}' must be (low, high) with low <= high; "
+                    f"got {getattr(self, name)!r}"
+                )
+            object.__setattr__(self, name, rng)
+        _check_mode("CommandConfig", self.mode)
+        _validate.positive("CommandConfig", "resampling_time", self.resampling_time)
+        if not self.zero_below >= 0:
+            raise ValueError(
+                f"CommandConfig: argument 'zero_below' must be >= 0; got {self.zero_below!r}"
+            )
+
+    @property
+    def low(self) -> tuple[float, float, float]:
+        """Lower bounds ``(vx, vy, yaw_rate)``."""
+        return (self.lin_vel_x[0], self.lin_vel_y[0], self.yaw_rate[0])
+
+    @property
+    def high(self) -> tuple[float, float, float]:
+        """Upper bounds ``(vx, vy, yaw_rate)``."""
+        return (self.lin_vel_x[1], self.lin_vel_y[1], self.yaw_rate[1])
+
+
+PAPER_COMMANDS = CommandConfig()
+"""Global velocity tracking with legged_gym's ranges (the paper's training setup)."""
+
+
+def sample_command(
+    key: jax.Array, config: CommandConfig = PAPER_COMMANDS, shape: int | tuple[int, ...] = ()
+) -> jnp.ndarray:
+    """Draw commands uniformly from the configured ranges.
+
+    Each component is independent and uniform on ``[low, high]`` (``low == high`` gives that
+    constant). Then the linear part is zeroed where ``|(vx, vy)| <= config.zero_below``; the
+    zeroed command may lie outside the ranges if they exclude 0. The distribution is the same
+    in both modes; the mode only says which frame the result is in.
+
+    Example::
+
+      >>> cmd = sample_command(jax.random.key(0), shape=(4096,))   # (4096, 3) world frame
+
+    Args:
+      key: a PRNG key; the same key gives the same commands.
+      config: ranges, mode and zeroing threshold (a Python constant).
+      shape: batch shape of the result (an int ``n`` means ``(n,)``); static under ``jit``.
+
+    Returns:
+      ``(*shape, 3)`` float32 ``[vx, vy, yaw_rate]`` (m/s, m/s, rad/s): world frame in
+      ``"global"`` mode (``W_cmd``), base frame in ``"local"`` mode (``B_cmd``).
+    """
+    shape = (int(shape),) if isinstance(shape, int) else tuple(int(s) for s in shape)
+    low = jnp.asarray(config.low, jnp.float32)
+    high = jnp.asarray(config.high, jnp.float32)
+    u = jax.random.uniform(key, shape + (3,), jnp.float32)
+    cmd = jnp.clip(low + u * (high - low), low, high)
+    if config.zero_below > 0:
+        keep = jnp.linalg.norm(cmd[..., :2], axis=-1, keepdims=True) > config.zero_below
+        cmd = jnp.concatenate([jnp.where(keep, cmd[..., :2], 0.0), cmd[..., 2:]], axis=-1)
+    return cmd
+
+
+def resample_where(
+    key: jax.Array,
+    command: jnp.ndarray,
+    mask: jnp.ndarray,
+    config: CommandConfig = PAPER_COMMANDS,
+) -> jnp.ndarray:
+    """Replace the commands where ``mask`` is true with fresh samples (e.g. every
+    ``config.resampling_time`` s, or on reset).
+
+    Args:
+      key: a PRNG key.
+      command: ``(..., 3)`` the current commands, in the mode's frame.
+      mask: ``(...)`` bool, broadcastable to ``command``'s batch shape.
+      config: as for ``sample_command``.
+
+    Returns:
+      ``(..., 3)`` new commands where ``mask``, the old ones elsewhere.
+    """
+    command = _validate.trailing("resample_where", "command", command, (3,))
+    mask = jnp.asarray(mask)
+    batch = _validate.broadcast_batch("resample_where", command=(command, 1), mask=(mask, 0))
+    if batch != command.shape[:-1]:
+        raise ValueError(
+            f"resample_where: argument 'mask' has shape {tuple(mask.shape)}; expected a shape "
+            f"broadcastable to {command.shape[:-1]}"
+        )
+    fresh = sample_command(key, config, command.shape[:-1])
+    return jnp.where(mask[..., None], fresh, command)
+
+
+def _rotate_command(fn: str, cmd, yaw, inverse: bool) -> jnp.ndarray:
+    cmd = _validate.trailing(fn, "cmd", cmd, (3,))
+    yaw = jnp.asarray(yaw)
+    batch = _validate.broadcast_batch(fn, cmd=(cmd, 1), yaw=(yaw, 0))
+    dtype = jnp.result_type(cmd.dtype, yaw.dtype, jnp.float32)
+    cmd = jnp.broadcast_to(cmd.astype(dtype), batch + (3,))
+    yaw = jnp.broadcast_to(yaw.astype(dtype), batch)
+    rot = frames.world_to_yaw_xy if inverse else frames.yaw_to_world_xy
+    return jnp.concatenate([rot(cmd[..., :2], yaw), cmd[..., 2:]], axis=-1)
+
+
+def world_to_local_command(cmd: jnp.ndarray, yaw: jnp.ndarray) -> jnp.ndarray:
+    """The paper's global velocity tracking: ``c_t = [Rz(yaw)^T W_v_cmd ; w_cmd]``.
+
+    Example::
+
+      >>> world_to_local_command(jnp.array([1.0, 0.0, 0.3]), jnp.pi / 2)   # facing +y
+      Array([ 0. , -1. ,  0.3], dtype=float32)                             # (up to rounding)
+
+    Args:
+      cmd: ``W_cmd``, ``(..., 3)`` world-frame ``[vx, vy, yaw_rate]`` (m/s, m/s, rad/s).
+      yaw: ``(...)`` rad, the base heading (``frames.yaw_of(quat)``); batch axes broadcast with
+        ``cmd``'s.
+
+    Returns:
+      ``B_cmd``, ``(..., 3)`` the command in the yaw-aligned base frame (what the policy and the
+      tracking reward use); the linear part keeps its norm, the yaw rate is unchanged.
+
+    Raises:
+      ValueError: ``cmd``'s last axis is not 3, or the batch axes do not broadcast.
+    """
+    return _rotate_command("world_to_local_command", cmd, yaw, inverse=True)
+
+
+def local_to_world_command(cmd: jnp.ndarray, yaw: jnp.ndarray) -> jnp.ndarray:
+    """Inverse of ``world_to_local_command``: ``[Rz(yaw) B_v_cmd ; w_cmd]``.
+
+    Args:
+      cmd: ``B_cmd``, ``(..., 3)`` base-frame ``[vx, vy, yaw_rate]`` (m/s, m/s, rad/s).
+      yaw: ``(...)`` rad, the base heading; batch axes broadcast with ``cmd``'s.
+
+    Returns:
+      ``W_cmd``, ``(..., 3)`` the command in the world frame.
+
+    Raises:
+      ValueError: ``cmd``'s last axis is not 3, or the batch axes do not broadcast.
+    """
+    return _rotate_command("local_to_world_command", cmd, yaw, inverse=False)
+
+
+def command_observation(cmd: jnp.ndarray, yaw: jnp.ndarray, mode: str = "global") -> jnp.ndarray:
+    """The base-frame command the policy observes, whichever frame the stored command is in.
+
+    Args:
+      cmd: ``(..., 3)`` the stored command ``[vx, vy, yaw_rate]``: world frame in ``"global"``
+        mode, base frame in ``"local"`` mode.
+      yaw: ``(...)`` rad, the base heading; batch axes broadcast with ``cmd``'s (ignored except
+        for broadcasting in ``"local"`` mode).
+      mode: ``"global"`` or ``"local"`` (``CommandConfig.mode``; a Python string).
+
+    Returns:
+      ``(..., 3)`` base-frame command ``[vx, vy, yaw_rate]``.
+
+    Raises:
+      ValueError: an unknown ``mode``, a wrong ``cmd`` shape, or batch axes that do not broadcast.
+    """
+    _check_mode("command_observation", mode)
+    if mode == "global":
+        return _rotate_command("command_observation", cmd, yaw, inverse=True)
+    cmd = _validate.trailing("command_observation", "cmd", cmd, (3,))
+    yaw = jnp.asarray(yaw)
+    batch = _validate.broadcast_batch("command_observation", cmd=(cmd, 1), yaw=(yaw, 0))
+    return jnp.broadcast_to(cmd, batch + (3,))

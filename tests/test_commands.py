@@ -1,0 +1,199 @@
+"""Laws of command sampling and global velocity tracking in ``jaxloco.commands``."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from jaxloco import commands as C
+
+speed = st.floats(-3.0, 3.0, width=32, allow_subnormal=False)  # XLA flushes subnormals
+yaw_f = st.floats(-6.0, 6.0, width=32, allow_subnormal=False)
+cmd_batches = hnp.arrays(np.float32, st.tuples(st.integers(1, 6), st.just(3)), elements=speed)
+bounds = st.tuples(speed, speed).map(sorted).map(tuple)
+
+
+# jitted once, so that the many small calls of the property tests do not re-trace
+w2l = jax.jit(C.world_to_local_command)
+l2w = jax.jit(C.local_to_world_command)
+
+
+def _rot_xy(yaw):
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s], [s, c]])
+
+
+@given(cmd_batches, hnp.arrays(np.float32, st.just(1), elements=yaw_f))
+def test_transform_preserves_the_norm_and_leaves_the_yaw_rate_untouched(cmd, yaw):
+    local = np.asarray(w2l(cmd, yaw))
+    assert local.shape == cmd.shape
+    np.testing.assert_allclose(np.linalg.norm(local[:, :2], axis=-1),
+                               np.linalg.norm(cmd[:, :2], axis=-1), atol=1e-5)
+    np.testing.assert_array_equal(local[:, 2], cmd[:, 2])
+
+
+@given(cmd_batches, hnp.arrays(np.float32, st.just(1), elements=yaw_f))
+def test_local_to_world_inverts_world_to_local_exactly(cmd, yaw):
+    there_and_back = l2w(w2l(cmd, yaw), yaw)
+    back_and_there = w2l(l2w(cmd, yaw), yaw)
+    np.testing.assert_allclose(there_and_back, cmd, atol=1e-5)
+    np.testing.assert_allclose(back_and_there, cmd, atol=1e-5)
+
+
+@given(cmd_batches)
+def test_identity_at_zero_yaw(cmd):
+    np.testing.assert_array_equal(C.world_to_local_command(cmd, 0.0), cmd)
+    np.testing.assert_array_equal(C.local_to_world_command(cmd, 0.0), cmd)
+
+
+@given(cmd_batches, yaw_f, yaw_f)
+def test_composing_yaw_rotations_adds_the_angles(cmd, a, b):
+    twice = w2l(w2l(cmd, a), b)
+    np.testing.assert_allclose(twice, w2l(cmd, np.float32(a) + b), atol=2e-5)
+
+
+@given(cmd_batches, yaw_f)
+def test_matches_the_papers_R_transpose_times_the_world_command(cmd, yaw):
+    # c_t = [R(yaw)^T v_world ; w]
+    want_xy = cmd[:, :2].astype(np.float64) @ _rot_xy(float(yaw))  # row-vector form of R^T v
+    got = np.asarray(C.world_to_local_command(cmd, yaw))
+    np.testing.assert_allclose(got[:, :2], want_xy, atol=1e-5)
+
+
+def test_a_robot_facing_plus_y_sees_a_plus_x_world_command_to_its_right():
+    # Worked example: facing +y (yaw = 90 deg), world +x is the robot's -y (its right).
+    got = np.asarray(C.world_to_local_command(jnp.array([1.0, 0.0, 0.3]), np.pi / 2))
+    np.testing.assert_allclose(got, [0.0, -1.0, 0.3], atol=1e-6)
+
+
+def test_turning_away_from_the_world_command_shows_in_the_base_frame():
+    # The paper's point: under global tracking, turning around does not keep the command.
+    W_cmd = jnp.array([0.8, 0.0, 0.0])
+    facing = C.command_observation(W_cmd, 0.0, "global")
+    turned = C.command_observation(W_cmd, np.pi, "global")
+    np.testing.assert_allclose(turned[:2], -facing[:2], atol=1e-6)
+    # while in local mode the stored command is what the robot sees, whatever its heading.
+    np.testing.assert_array_equal(C.command_observation(W_cmd, np.pi, "local"), W_cmd)
+
+
+@pytest.mark.parametrize(
+    ("cmd_shape", "yaw_shape", "out_shape"),
+    [((3,), (), (3,)), ((5, 3), (), (5, 3)), ((3,), (2, 4), (2, 4, 3)),
+     ((2, 1, 3), (1, 7), (2, 7, 3))],
+)
+def test_batch_axes_broadcast_and_match_a_loop(cmd_shape, yaw_shape, out_shape):
+    rng = np.random.default_rng(0)
+    cmd = rng.normal(size=cmd_shape).astype(np.float32)
+    yaw = rng.uniform(-np.pi, np.pi, yaw_shape).astype(np.float32)
+    for mode in C.MODES:
+        out = np.asarray(C.command_observation(cmd, yaw, mode))
+        assert out.shape == out_shape
+    out = np.asarray(C.world_to_local_command(cmd, yaw))
+    cmd_b = np.broadcast_to(cmd, out_shape)
+    yaw_b = np.broadcast_to(yaw, out_shape[:-1])
+    for idx in np.ndindex(*out_shape[:-1]):
+        np.testing.assert_allclose(out[idx], w2l(cmd_b[idx], yaw_b[idx]), atol=1e-6)
+
+
+def test_command_observation_reads_each_mode():
+    cmd = jnp.array([[0.5, -0.2, 0.1], [1.0, 0.3, -0.7]])
+    yaw = jnp.array([0.4, -2.0])
+    np.testing.assert_array_equal(C.command_observation(cmd, yaw, "global"),
+                                  C.world_to_local_command(cmd, yaw))
+    np.testing.assert_array_equal(C.command_observation(cmd, yaw, "local"), cmd)
+    with pytest.raises(ValueError, match="'mode'"):
+        C.command_observation(cmd, yaw, "heading")
+
+
+@given(st.integers(0, 2**31 - 1), bounds, bounds, bounds)
+def test_samples_lie_within_the_ranges(seed, rx, ry, rw):
+    config = C.CommandConfig(lin_vel_x=rx, lin_vel_y=ry, yaw_rate=rw, zero_below=0.0)
+    cmd = np.asarray(C.sample_command(jax.random.key(seed), config, (256,)))
+    assert cmd.shape == (256, 3) and cmd.dtype == np.float32
+    assert np.all(cmd >= np.float32(config.low)) and np.all(cmd <= np.float32(config.high))
+
+
+def test_samples_cover_the_ranges_roughly_uniformly():
+    cmd = np.asarray(C.sample_command(jax.random.key(0), C.CommandConfig(zero_below=0.0),
+                                      (20000,)))
+    # uniform on [-1, 1]: mean 0, variance 1/3 (standard errors about 0.004 and 0.002)
+    np.testing.assert_allclose(cmd.mean(0), 0.0, atol=0.03)
+    np.testing.assert_allclose(cmd.var(0), 1 / 3, atol=0.02)
+
+
+@given(st.integers(0, 2**31 - 1))
+def test_small_linear_commands_are_zeroed_as_in_legged_gym(seed):
+    key = jax.random.key(seed)
+    raw = np.asarray(C.sample_command(key, C.CommandConfig(zero_below=0.0), (512,)))
+    cmd = np.asarray(C.sample_command(key, C.PAPER_COMMANDS, (512,)))
+    small = np.linalg.norm(raw[:, :2], axis=-1) <= 0.2
+    np.testing.assert_array_equal(cmd[small, :2], 0.0)
+    np.testing.assert_array_equal(cmd[~small], raw[~small])
+    np.testing.assert_array_equal(cmd[:, 2], raw[:, 2])  # the yaw rate is never zeroed
+
+
+@given(st.integers(0, 2**31 - 1))
+def test_sampling_is_deterministic_by_key(seed):
+    key = jax.random.key(seed)
+    a = C.sample_command(key, shape=(2, 8))
+    b = C.sample_command(key, shape=(2, 8))
+    c = C.sample_command(jax.random.fold_in(key, 1), shape=(2, 8))
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    np.testing.assert_array_equal(C.sample_command(key, shape=5), C.sample_command(key, shape=(5,)))
+
+
+def test_a_degenerate_range_gives_its_constant():
+    config = C.CommandConfig(lin_vel_x=(1.0, 1.0), lin_vel_y=(0.0, 0.0), yaw_rate=(0.0, 0.0))
+    cmd = np.asarray(C.sample_command(jax.random.key(3), config, (10,)))
+    np.testing.assert_array_equal(cmd, np.tile([1.0, 0.0, 0.0], (10, 1)))
+
+
+def test_resample_where_replaces_only_the_masked_commands():
+    key = jax.random.key(7)
+    old = jnp.full((6, 3), 9.0)
+    mask = jnp.array([True, False, True, False, False, True])
+    new = np.asarray(C.resample_where(key, old, mask))
+    np.testing.assert_array_equal(new[~np.asarray(mask)], 9.0)
+    np.testing.assert_array_equal(new[np.asarray(mask)],
+                                  np.asarray(C.sample_command(key, shape=(6,)))[np.asarray(mask)])
+    with pytest.raises(ValueError, match="'mask'"):
+        C.resample_where(key, old[0], mask)
+
+
+def test_sampling_jits_with_the_config_static_and_does_not_recompile():
+    sample = jax.jit(C.sample_command, static_argnames=("config", "shape"))
+    sample(jax.random.key(0), C.PAPER_COMMANDS, (4,))
+    compiled = sample._cache_size()
+    sample(jax.random.key(1), C.CommandConfig(), (4,))  # an equal config: the same cache entry
+    assert sample._cache_size() == compiled
+
+
+def test_config_defaults_follow_legged_gym_and_the_paper():
+    cfg = C.PAPER_COMMANDS
+    assert cfg.mode == "global"
+    assert cfg.lin_vel_x == cfg.lin_vel_y == cfg.yaw_rate == (-1.0, 1.0)
+    assert cfg.resampling_time == 10.0 and cfg.zero_below == 0.2
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [({"lin_vel_x": (1.0, -1.0)}, "lin_vel_x"), ({"yaw_rate": (0.0,)}, "yaw_rate"),
+     ({"mode": "relative"}, "mode"), ({"resampling_time": 0.0}, "resampling_time"),
+     ({"zero_below": -0.1}, "zero_below")],
+)
+def test_config_rejects_bad_values_naming_the_field(kwargs, name):
+    with pytest.raises(ValueError, match=f"'{name}'"):
+        C.CommandConfig(**kwargs)
+
+
+def test_wrong_shapes_name_the_argument():
+    with pytest.raises(ValueError, match=r"'cmd' has shape \(2,\); expected \(\.\.\., 3\)"):
+        C.world_to_local_command(jnp.zeros(2), 0.0)
+    with pytest.raises(ValueError, match="'cmd'.*'yaw'"):
+        C.local_to_world_command(jnp.zeros((4, 3)), jnp.zeros(5))
+    with pytest.raises(ValueError, match="'cmd'"):
+        C.command_observation(jnp.zeros((4, 2)), 0.0, "local")

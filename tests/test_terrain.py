@@ -1,0 +1,514 @@
+"""Laws of jaxloco.terrain: generators, the grid, height sampling, scans and the MuJoCo hfield.
+
+Most tests read one module-wide grid of every terrain at difficulties 0, 0.5 and 1 on the tiny
+``TEST`` config (4 m tiles, 0.1 m cells, 1 m platform), so each generator compiles once.
+"""
+
+from __future__ import annotations
+
+import math
+
+import hypothesis.extra.numpy as hnp
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy import ndimage
+
+from jaxloco import terrain as T
+from jaxloco.footmap import scan_grid
+
+KEY = jax.random.key(7)
+CFG = T.TEST
+S = CFG.horizontal_scale
+N = T.tile_cells(CFG.tile_size, S)  # 40
+P0 = (N - round(CFG.platform_size / S)) // 2  # first platform node: 15
+P1 = N - P0  # 25
+DIFFICULTY = (0.0, 0.5, 1.0)  # TEST has 3 levels
+ALL_TYPES = tuple(T.GENERATORS)
+
+
+@pytest.fixture(scope="module")
+def every():
+    """Every terrain (columns, ``ALL_TYPES`` order) at levels 0, 1, 2 of ``TEST``."""
+    return T.build_grid(KEY, CFG, types=ALL_TYPES)
+
+
+def tile(grid, name, level):
+    return np.asarray(T.tile_heights(grid, level, grid.type_names.index(name)))
+
+
+def runs(line):
+    """``[(value, start, length)]`` of the runs of equal values in a 1-D array."""
+    line = np.asarray(line)
+    edges = np.flatnonzero(np.diff(line)) + 1
+    starts = np.concatenate([[0], edges])
+    lengths = np.diff(np.concatenate([starts, [line.size]]))
+    return [(line[a], a, k) for a, k in zip(starts, lengths, strict=True)]
+
+
+def inner_runs(mask, value, p0=P0, p1=P1):
+    """Lengths of runs of ``value`` in ``mask`` bounded on both sides (not at the tile edge), along
+    both axes, on lines that miss the platform band."""
+    n = mask.shape[0]
+    keep = [j for j in range(n) if not p0 <= j < p1]
+    out = []
+    for m in (mask, mask.T):
+        for j in keep:
+            for v, a, k in runs(m[:, j]):
+                if v == value and a > 0 and a + k < n:
+                    out.append(k)
+    return out
+
+
+# --------------------------------------------------------------------------------- generators
+
+
+@pytest.mark.parametrize("name", ALL_TYPES)
+def test_shapes_dtypes_finite(every, name):
+    for level in range(3):
+        h = T.tile_heights(every, level, every.type_names.index(name))
+        assert h.shape == (N, N) and h.dtype == jnp.float32
+        assert np.isfinite(np.asarray(h)).all()
+
+
+def test_grid_shape_dtype(every):
+    b = round(CFG.border_size / S)
+    assert every.heights.shape == (3 * N + 2 * b, len(ALL_TYPES) * N + 2 * b)
+    assert every.heights.dtype == jnp.float32
+    assert every.tile_origins.shape == (3, len(ALL_TYPES), 3)
+
+
+def test_deterministic_by_key(every):
+    names = ("stones", "discrete", "rough")
+    again = T.build_grid(KEY, CFG, types=names)
+    other = T.build_grid(jax.random.key(8), CFG, types=names)
+    for c, name in enumerate(names):
+        for level in range(3):
+            np.testing.assert_array_equal(T.tile_heights(again, level, c), tile(every, name, level))
+            assert not np.array_equal(T.tile_heights(other, level, c), tile(every, name, level))
+
+
+def test_difficulty_traced_one_compilation():
+    traces = []
+
+    def gen(key, d):
+        traces.append(1)
+        return T.stairs_up(key, d, tile_size=2.0, horizontal_scale=0.1, platform_size=0.6)
+
+    f = jax.jit(gen)
+    a, b = f(KEY, 0.1), f(KEY, 0.9)
+    assert len(traces) == 1
+    assert float(jnp.abs(b).max()) > float(jnp.abs(a).max())
+
+
+@pytest.mark.parametrize("name", ALL_TYPES)
+def test_platform_flat_at_spawn(every, name):
+    col = every.type_names.index(name)
+    for level in range(3):
+        h = tile(every, name, level)
+        plat = h[P0:P1, P0:P1]
+        np.testing.assert_array_equal(plat, plat[0, 0])
+        assert float(every.tile_origins[level, col, 2]) == plat[0, 0]
+
+
+def test_slope_grows_with_difficulty(every):
+    for level, d in enumerate(DIFFICULTY):
+        h = tile(every, "smooth", level)
+        slope = np.abs(np.diff(h, axis=0)).max() / S
+        assert slope == pytest.approx(0.4 * d, abs=1e-5)
+
+
+def test_roughness_grows_with_difficulty(every):
+    # Second differences remove the slope (except on the pyramid's creases): what is left is the
+    # noise, whose size is proportional to its half-range 0.025 + 0.05 d.
+    rough = []
+    for level in range(3):
+        h = tile(every, "rough", level)
+        lap = np.abs(np.diff(h, 2, axis=0))[:, np.r_[0:P0, P1:N]]
+        rough.append(lap.mean())
+    assert rough[0] < rough[1] < rough[2]
+    assert rough[2] / rough[0] == pytest.approx(3.0, rel=0.35)
+
+
+@pytest.mark.parametrize("name, sign", [("stairs_up", -1), ("stairs_down", 1)])
+def test_step_height_grows_with_difficulty(every, name, sign):
+    for level, d in enumerate(DIFFICULTY):
+        h = tile(every, name, level)
+        steps = np.diff(h[:, N // 2])[: N // 2 - 1]  # from the edge to the centre
+        step = np.abs(steps).max()
+        assert step == pytest.approx(0.05 + 0.18 * d, abs=1e-5)
+        assert np.all(np.sign(steps[steps != 0]) == sign)  # stairs up: the centre is lowest
+        assert h[0, 0] == 0.0
+
+
+def test_obstacle_height_grows_with_difficulty(every):
+    for level, d in enumerate(DIFFICULTY):
+        h = tile(every, "discrete", level)
+        top = 0.05 + 0.2 * d
+        values = np.unique(np.abs(h[h != 0]))
+        assert values.max() == pytest.approx(top, abs=1e-6)
+        np.testing.assert_allclose(values, [top / 2, top][-len(values) :], atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "name", ["stones", "small_stones", "stones_rough", "stones_stairs_up", "stones_stairs_down"]
+)
+def test_stone_gap_grows_and_size_shrinks(every, name):
+    gaps, sizes = [], []
+    for level in range(3):
+        pit = pit_mask(tile(every, name, level), name)
+        gaps.append(min(inner_runs(pit, True)))
+        sizes.append(max(inner_runs(pit, False)))
+    assert gaps[0] < gaps[2] and gaps == sorted(gaps)
+    assert sizes[0] > sizes[2] and sizes == sorted(sizes, reverse=True)
+    assert gaps[0] >= 1
+
+
+def pit_mask(h, name):
+    """Pit nodes: more than half the pit depth below their neighbourhood's highest stone."""
+    if name in ("stones_stairs_up", "stones_stairs_down"):
+        local_top = ndimage.maximum_filter(h, size=15)
+        return h < local_top - CFG.pit_depth / 2
+    return h < -CFG.pit_depth / 2
+
+
+def test_beam_width_shrinks_with_difficulty(every):
+    widths = [max(inner_runs(tile(every, "beams", lv) > -0.5, True)) for lv in range(3)]
+    assert widths[0] > widths[1] > widths[2] >= 1
+    assert widths[0] == round(0.5 / S) and widths[2] == round(0.2 / S)
+
+
+def test_pallet_slots_grow_with_difficulty(every):
+    slots = [min(inner_runs(tile(every, "pallets", lv) > 0, False)) for lv in range(3)]
+    assert slots[0] < slots[2] and slots == sorted(slots) and slots[0] >= 1
+
+
+def test_circle_diameter_shrinks_with_difficulty(every):
+    dia = [max(inner_runs(tile(every, "circles", lv) > -0.5, True)) for lv in range(3)]
+    assert dia[0] > dia[1] > dia[2]
+    assert abs(dia[0] * S - 0.6) <= S + 1e-9 and abs(dia[2] * S - 0.3) <= S + 1e-9
+
+
+def test_pit_size_and_depth_grow_with_difficulty(every):
+    size = [max(inner_runs(tile(every, "pits", lv) < 0, True)) for lv in range(3)]
+    depth = [-tile(every, "pits", lv).min() for lv in range(3)]
+    assert size[0] < size[1] < size[2]
+    assert depth == pytest.approx([0.2, 0.6, 1.0], abs=1e-6)
+
+
+def test_gap_width_grows_with_difficulty(every):
+    widths = [min(inner_runs(tile(every, "gaps", lv) < 0, True)) for lv in range(3)]
+    assert widths[0] == 1 and widths[0] < widths[1] < widths[2]
+
+
+def test_stones_stairs_climb_or_descend_by_ring(every):
+    for name, sign in (("stones_stairs_up", 1), ("stones_stairs_down", -1)):
+        h = tile(every, name, 2)
+        edge_stones = h[0][h[0] > h.min() + 0.5 * CFG.pit_depth]
+        assert sign * (np.median(edge_stones) - h[N // 2, N // 2]) > 0.2
+
+
+@pytest.mark.parametrize("level", [0, 9])
+def test_stones_match_paper_table(level):
+    # The paper's table at the default resolution (8 m tile, 5 cm cells, 3 m platform).
+    size = 0.92 + (0.40 - 0.92) * level / 9
+    gap = 0.025 + (0.20 - 0.025) * level / 9
+    shift = 0.10 * level / 9
+    height = 0.01 + (0.10 - 0.01) * level / 9
+    s, n = 0.05, 160
+    h = np.asarray(jax.jit(T.stones)(KEY, level / 9))
+    p0 = (n - 60) // 2
+    stone = h > -0.5
+    labels, count = ndimage.label(stone)
+    boxes = ndimage.find_objects(labels)
+    full = []
+    for k, (bx, by) in enumerate(boxes):
+        touches_edge = bx.start == 0 or by.start == 0 or bx.stop == n or by.stop == n
+        near_platform = (
+            bx.start < p0 + 60 + 1 and bx.stop > p0 - 1 and by.start < p0 + 61 and by.stop > p0 - 1
+        )
+        if not (touches_edge or near_platform):
+            full.append((bx, by, k + 1))
+    assert len(full) >= 10
+    widths = {(b.stop - b.start, c.stop - c.start) for b, c, _ in full}
+    assert len(widths) == 1
+    ns = widths.pop()[0]
+    assert abs(ns * s - size) <= s
+    ng = min(inner_runs(~stone, True, p0, p0 + 60))
+    assert ng >= 1 and abs(ng * s - gap) <= s
+    pitch = ns + ng
+    c0 = (n - ns) // 2  # documented: the lattice has a stone on the tile centre
+    offsets = {((c.start - c0 + pitch // 2) % pitch) - pitch // 2 for _, c, _ in full}
+    assert abs(max(abs(o) for o in offsets) * s - shift) <= s
+    tops = np.array([h[b, c][labels[b, c] == k].max() for b, c, k in full])
+    flat_tops = [np.ptp(h[b, c][labels[b, c] == k]) for b, c, k in full]
+    assert max(flat_tops) == 0.0
+    assert np.abs(tops).max() <= height + 1e-6 and np.abs(tops).max() >= 0.5 * height
+    assert h.min() == -1.0
+
+
+def test_unknown_type_and_bad_levels_fail():
+    with pytest.raises(ValueError, match="unknown"):
+        T.build_grid(KEY, CFG, types=("lava",))
+    with pytest.raises(ValueError, match="levels"):
+        T.build_grid(KEY, CFG, levels=(3,))
+    with pytest.raises(ValueError, match="unknown terrain types"):
+        T.TerrainConfig(types=("lava",), proportions=(1.0,))
+    with pytest.raises(ValueError, match="proportions"):
+        T.TerrainConfig(proportions=(1.0,))
+    with pytest.raises(ValueError, match="multiple"):
+        T.TerrainConfig(tile_size=8.03)
+
+
+def test_presets():
+    assert T.TRAINING.types == T.TRAINING_TYPES and T.TRAINING.num_levels == 10
+    assert sum(T.TRAINING.proportions) == pytest.approx(1.0)
+    assert T.TRAINING.difficulty(9) == 1.0 and T.TRAINING.difficulty(3) == pytest.approx(1 / 3)
+    assert set(T.EVALUATION.types) == set(T.TRAINING_TYPES + T.OOD_TYPES)
+    assert T.FLAT.types == ("flat",)
+
+
+# -------------------------------------------------------------------------------------- grid
+
+
+def test_index_convention_and_tile_placement(every):
+    # heights[i, j] is at origin + (i, j) * s; tile (l, t) is centred at ((l+.5) L, (t+.5) L)
+    # and holds exactly what its generator makes from tile_key.
+    col = every.type_names.index("gaps")
+    ref = T.gaps(
+        T.tile_key(KEY, "gaps", 2), 1.0, tile_size=4.0, horizontal_scale=0.1, platform_size=1.0
+    )
+    np.testing.assert_array_equal(T.tile_heights(every, 2, col), ref)
+    b = round(CFG.border_size / S)
+    i, j = b + 2 * N + 3, b + col * N + 5
+    W_xy = every.origin_xy + jnp.array([i, j]) * S
+    assert float(T.sample_heights(every, W_xy)) == pytest.approx(float(every.heights[i, j]))
+    centre = np.asarray(every.tile_origins[2, col])
+    np.testing.assert_allclose(centre[:2], [2.5 * CFG.tile_size, (col + 0.5) * CFG.tile_size])
+    assert float(T.sample_heights(every, centre[:2])) == pytest.approx(centre[2])
+
+
+def test_border_flat_at_zero(every):
+    b = round(CFG.border_size / S)
+    h = np.asarray(every.heights)
+    assert not h[:b].any() and not h[-b:].any() and not h[:, :b].any() and not h[:, -b:].any()
+
+
+def test_evaluation_grid_has_training_tiles(every):
+    names = ("stones", "rough", "gaps")
+    ev = T.build_grid(KEY, CFG, types=names, levels=(2, 1, 0))
+    for c, name in enumerate(names):
+        for r, level in enumerate(ev.levels):
+            np.testing.assert_array_equal(T.tile_heights(ev, r, c), tile(every, name, level))
+    np.testing.assert_allclose(ev.type_weights, 1 / 3)
+
+
+def test_repeated_type_gives_new_instance():
+    g = T.build_grid(KEY, CFG, types=("stones", "rough", "stones"))
+    assert not np.array_equal(T.tile_heights(g, 1, 0), T.tile_heights(g, 1, 2))
+
+
+def test_spawn_origins_gather(every):
+    rows = jnp.array([[0, 2], [1, 1]])
+    cols = jnp.array([[3, 0], [5, 99]])
+    o = T.spawn_origins(every, rows, cols)
+    assert o.shape == (2, 2, 3)
+    np.testing.assert_array_equal(o[1, 1], every.tile_origins[1, len(ALL_TYPES) - 1])
+
+
+# ---------------------------------------------------------------------------------- sampling
+
+SMALL = np.random.default_rng(0).uniform(-1, 1, (6, 7)).astype(np.float32)
+SMALL_GRID = T.grid_from_heights(SMALL, horizontal_scale=0.25, origin_xy=(-1.0, 0.5))
+
+
+def node_xy(i, j):
+    return np.array([-1.0 + 0.25 * i, 0.5 + 0.25 * j], np.float32)
+
+
+@given(st.integers(0, 5), st.integers(0, 6), st.sampled_from(["bilinear", "triangle"]))
+def test_sampling_exact_at_nodes(i, j, method):
+    assert float(T.sample_heights(SMALL_GRID, node_xy(i, j), method=method)) == SMALL[i, j]
+
+
+@given(st.integers(0, 5), st.integers(0, 5), st.floats(0, 1), st.booleans())
+def test_sampling_linear_along_cell_edges(i, j, t, along_x):
+    if along_x:
+        p, a, b = node_xy(i, j) + [0.25 * t, 0], SMALL[i, j], SMALL[i + 1, j]
+    else:
+        p, a, b = node_xy(i, j) + [0, 0.25 * t], SMALL[i, j], SMALL[i, j + 1]
+    for method in ("bilinear", "triangle"):
+        got = float(T.sample_heights(SMALL_GRID, p, method=method))
+        assert got == pytest.approx((1 - t) * a + t * b, abs=1e-5)
+
+
+@given(hnp.arrays(np.float32, (16, 2), elements=st.floats(0, 1, width=32)))
+def test_bilinear_bounded_by_cell_corners(frac):
+    rng = np.random.default_rng(1)
+    cells = rng.integers(0, [5, 6], size=(16, 2))
+    p = node_xy(cells[:, 0], cells[:, 1]).T + 0.25 * frac * 0.999
+    got = np.asarray(T.sample_heights(SMALL_GRID, p))
+    corners = np.stack([SMALL[cells[:, 0] + a, cells[:, 1] + b] for a in (0, 1) for b in (0, 1)])
+    assert (got >= corners.min(0) - 1e-6).all() and (got <= corners.max(0) + 1e-6).all()
+    tri = np.asarray(T.sample_heights(SMALL_GRID, p, method="triangle"))
+    c = corners[0] - corners[1] - corners[2] + corners[3]  # h00 - h01 - h10 + h11
+    assert (np.abs(got - tri) <= np.abs(c) / 4 + 1e-6).all()
+
+
+@given(hnp.arrays(np.float32, (8, 2), elements=st.floats(-20, 20, width=32)))
+def test_sampling_outside_clamps_to_edge(p):
+    clamped = np.clip(p, [-1.0, 0.5], [-1.0 + 5 * 0.25, 0.5 + 6 * 0.25])
+    np.testing.assert_allclose(
+        T.sample_heights(SMALL_GRID, p), T.sample_heights(SMALL_GRID, clamped), atol=1e-6
+    )
+
+
+@pytest.mark.parametrize("batch", [(), (3,), (2, 4)])
+def test_sampling_batch_shapes(batch):
+    assert T.sample_heights(SMALL_GRID, np.zeros(batch + (2,))).shape == batch
+
+
+def test_sampling_rejects_bad_shape():
+    with pytest.raises(ValueError, match="'W_points_xy' has shape \\(4, 3\\)"):
+        T.sample_heights(SMALL_GRID, np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="method"):
+        T.sample_heights(SMALL_GRID, np.zeros(2), method="cubic")
+
+
+# ------------------------------------------------------------------------------- height scan
+
+SCAN = scan_grid()
+ROT = np.random.default_rng(2).uniform(-0.5, 0.5, (40, 30)).astype(np.float32)
+ROT_GRID = T.grid_from_heights(ROT, horizontal_scale=0.1, origin_xy=(0.3, -1.7))
+# The same terrain turned +90 degrees about the world origin: h'(x, y) = h(y, -x).
+ROT_GRID_90 = T.grid_from_heights(
+    np.rot90(ROT), horizontal_scale=0.1, origin_xy=(-(-1.7 + 29 * 0.1), 0.3)
+)
+
+
+@given(st.floats(1.5, 2.5), st.floats(-0.5, 0.5), st.floats(0.2, 0.6), st.floats(-math.pi, math.pi))
+def test_scan_rotates_with_yaw(x, y, z, yaw):
+    a = T.height_scan(ROT_GRID, np.array([x, y, z]), yaw, SCAN)
+    b = T.height_scan(ROT_GRID_90, np.array([-y, x, z]), yaw + math.pi / 2, SCAN)
+    np.testing.assert_allclose(a, b, atol=2e-5)
+
+
+def test_scan_is_relative_to_base():
+    pos = np.array([2.0, 0.4, 0.5], np.float32)
+    out = T.height_scan(ROT_GRID, pos, 0.0, SCAN)
+    np.testing.assert_array_equal(out[..., :2], SCAN)
+    want = T.sample_heights(ROT_GRID, pos[:2] + SCAN) - pos[2]
+    np.testing.assert_allclose(out[..., 2], want, atol=1e-6)
+
+
+def test_scan_drift_and_noise():
+    pos, yaw = np.array([2.0, 0.4, 0.5]), 0.7
+    drift = np.array([0.03, -0.04, 0.05])
+    noise = np.full(SCAN.shape[:2], 0.01)
+    got = T.height_scan(ROT_GRID, pos, yaw, SCAN, drift=drift, z_noise=noise)
+    shift = np.asarray(jax.numpy.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]))
+    moved = np.concatenate([pos[:2] + shift @ drift[:2], pos[2:]])
+    ref = T.height_scan(ROT_GRID, moved, yaw, SCAN)
+    np.testing.assert_allclose(got[..., :2], SCAN)
+    np.testing.assert_allclose(got[..., 2], ref[..., 2] + 0.05 + 0.01, atol=1e-5)
+
+
+@pytest.mark.parametrize("batch", [(), (5,), (2, 3)])
+def test_scan_batch_shapes(batch):
+    pos = np.broadcast_to([2.0, 0.4, 0.5], batch + (3,))
+    out = T.height_scan(ROT_GRID, pos, np.zeros(batch), SCAN, drift=np.zeros(batch + (3,)))
+    assert out.shape == batch + SCAN.shape[:2] + (3,)
+
+
+def test_scan_jit_does_not_recompile():
+    f = jax.jit(T.height_scan)
+    f(ROT_GRID, jnp.zeros((4, 3)), jnp.zeros(4), SCAN)
+    f(ROT_GRID, jnp.ones((4, 3)), jnp.ones(4), SCAN)
+    assert f._cache_size() == 1
+
+
+def test_scan_rejects_bad_shapes():
+    with pytest.raises(ValueError, match="'W_base_pos' has shape \\(2,\\)"):
+        T.height_scan(ROT_GRID, np.zeros(2), 0.0, SCAN)
+    with pytest.raises(ValueError, match="batch axes"):
+        T.height_scan(ROT_GRID, np.zeros((4, 3)), np.zeros(3), SCAN)
+
+
+# ----------------------------------------------------------------------------- MuJoCo hfield
+
+
+@pytest.fixture(scope="module")
+def test_grid():
+    return T.build_grid(KEY, CFG)
+
+
+def ray_heights(model, W_xy):
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    geomid = np.zeros(1, np.int32)
+    out = []
+    for x, y in W_xy:
+        dist = mujoco.mj_ray(
+            model, data, np.array([x, y, 10.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid
+        )
+        out.append(10.0 - dist)
+    return np.array(out)
+
+
+def test_hfield_layout(test_grid):
+    hf = T.to_hfield(test_grid)
+    nx, ny = test_grid.heights.shape
+    assert (hf.nrow, hf.ncol) == (ny, nx) and hf.data.shape == (ny, nx)
+    assert hf.data.dtype == np.float32 and hf.data.min() == 0.0 and hf.data.max() == 1.0
+    h = np.asarray(test_grid.heights)
+    np.testing.assert_allclose(hf.pos[2] + hf.data * hf.size[2], h.T, atol=1e-5)
+    np.testing.assert_allclose(hf.pos[:2] - hf.size[:2], test_grid.origin_xy, atol=1e-6)
+
+
+def test_mujoco_ray_sees_our_heights(test_grid):
+    spec = mujoco.MjSpec()
+    T.add_hfield_to_spec(spec, T.to_hfield(test_grid))
+    model = spec.compile()
+    rng = np.random.default_rng(3)
+    nx, ny = test_grid.heights.shape
+    s, o = test_grid.horizontal_scale, np.asarray(test_grid.origin_xy, np.float64)
+    # Grid nodes: exact.
+    ij = rng.integers(0, [nx, ny], size=(150, 2))
+    ray = ray_heights(model, o + ij * s)
+    np.testing.assert_allclose(ray, np.asarray(test_grid.heights)[ij[:, 0], ij[:, 1]], atol=1e-4)
+    # Anywhere: MuJoCo's triangles; bilinear within a quarter of the cell's twist.
+    W_xy = o + rng.uniform(0, [nx - 1, ny - 1], size=(300, 2)) * s
+    ray = ray_heights(model, W_xy)
+    W32 = W_xy.astype(np.float32)
+    np.testing.assert_allclose(T.sample_heights(test_grid, W32, method="triangle"), ray, atol=2e-4)
+    h = np.asarray(test_grid.heights)
+    i, j = np.floor((W_xy - o) / s).astype(int).T
+    twist = np.abs(h[i, j] - h[i + 1, j] - h[i, j + 1] + h[i + 1, j + 1])
+    bil = np.asarray(T.sample_heights(test_grid, W32))
+    assert (np.abs(bil - ray) <= twist / 4 + 2e-4).all()
+
+
+def test_mjcf_snippets_and_data_match_spec():
+    h = np.random.default_rng(4).uniform(-0.3, 0.2, (9, 6)).astype(np.float32)
+    grid = T.grid_from_heights(h, horizontal_scale=0.2, origin_xy=(1.0, -2.0))
+    hf = T.to_hfield(grid)
+    asset, geom = T.hfield_mjcf(hf)
+    model = mujoco.MjModel.from_xml_string(
+        f"<mujoco><asset>{asset}</asset><worldbody>{geom}</worldbody></mujoco>"
+    )
+    T.write_hfield_data(model, hf)
+    W_xy = np.array([1.0, -2.0]) + np.random.default_rng(5).uniform(0, [1.6, 1.0], (50, 2))
+    np.testing.assert_allclose(
+        ray_heights(model, W_xy), T.sample_heights(grid, W_xy, method="triangle"), atol=1e-5
+    )
+    with pytest.raises(ValueError, match="no hfield"):
+        T.write_hfield_data(model, hf, name="other")
+
+
+def test_flat_grid_hfield():
+    hf = T.to_hfield(T.grid_from_heights(np.zeros((3, 4)), horizontal_scale=1.0))
+    assert hf.size[2] == 1.0 and not hf.data.any()

@@ -1,0 +1,1 @@
+"""MJCF robot models (``a1.xml``), loaded by ``jaxloco.robot.build_model``."""

@@ -1,0 +1,719 @@
+"""The paper's locomotion environment on MuJoCo MJX: an A1-class robot on the terrain curriculum.
+
+``LocomotionEnv(config)`` builds the terrain grid, puts it under the robot as one MuJoCo
+heightfield and holds the ``mjx.Model``. ``reset(key)`` and ``step(state, action)`` act on **one
+robot** and are pure: ``jax.vmap`` them for a batch (the training loop does), ``jax.jit`` them.
+
+One control step (50 Hz):
+
+1. the action goes into a short history so that the randomized delay (whole 5 ms physics substeps)
+   can pick an older one; 4 physics substeps of ``mjx.step`` with the PD law of ``jaxloco.robot``
+   and the push force on the trunk;
+2. measurements: base pose and velocities (from ``qpos``/``qvel``), foot contact forces from MJX's
+   contacts, leg collisions, base contact with the terrain (from the terrain array: any corner of
+   the trunk box below the ground), tilt;
+3. the paper's reward terms (``jaxloco.rewards``) with the stability term from
+   ``jaxloco.stability`` (CoP by default; CoM, capture point or none for the ablations);
+4. termination (base contact, tilt beyond ``max_tilt``) and truncation (time-out) kept apart;
+5. robots whose episode ended are respawned in place of the stepped state (auto-reset), their
+   curriculum level moved by ``jaxloco.terrain.update_levels``;
+6. the observation: proprioception (48), the height scan in the yaw frame, the foot position map
+   from forward kinematics of the measured joint angles, and the privileged critic inputs.
+
+The observation is computed from ``qpos``/``qvel``, the terrain array and the analytic kinematics
+only, so a respawned robot needs no extra physics call.
+
+Privileged critic inputs (``Observation.privileged``, 12 values): foot contact flags (4), friction,
+payload / 2 kg, the push force / 30 N (3), true base-frame linear velocity (3).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from jaxloco import (
+    commands,
+    footmap,
+    frames,
+    kinematics,
+    randomization,
+    rewards,
+    robot,
+    stability,
+)
+from jaxloco import terrain as terrain_lib
+from jaxloco.observation import Observation
+
+__all__ = [
+    "ObsScales",
+    "NoiseConfig",
+    "EnvConfig",
+    "EnvState",
+    "EnvMetrics",
+    "LocomotionEnv",
+    "STABILITY_CRITERIA",
+    "NUM_PRIVILEGED",
+]
+
+STABILITY_CRITERIA = ("cop", "com", "cp", "none")
+NUM_PRIVILEGED = 12
+
+
+@dataclasses.dataclass(frozen=True)
+class ObsScales:
+    """Observation scales (legged_gym's ``normalization.obs_scales``)."""
+
+    lin_vel: float = 2.0
+    ang_vel: float = 0.25
+    dof_pos: float = 1.0
+    dof_vel: float = 0.05
+    command: tuple[float, float, float] = (2.0, 2.0, 0.25)
+
+
+@dataclasses.dataclass(frozen=True)
+class NoiseConfig:
+    """Uniform observation noise, raw units (legged_gym's ``noise_scales`` at level 1).
+
+    ``None`` as the whole config (``EnvConfig.noise = None``) turns noise off.
+    """
+
+    lin_vel: float = 0.1
+    ang_vel: float = 0.2
+    gravity: float = 0.05
+    dof_pos: float = 0.01
+    dof_vel: float = 1.5
+    height: float = 0.1
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Everything the environment needs, with the paper's values as defaults.
+
+    Attributes:
+      sim_dt: physics step, s.
+      substeps: physics steps per control step (4: 50 Hz control).
+      episode_length_s: episode length, s (time-out, a truncation).
+      stability: stability reward criterion, one of ``STABILITY_CRITERIA``.
+      min_contact_force: N, a foot pushing harder than this is in contact.
+      max_tilt: rad, the episode terminates when the base tilts further from upright.
+      terrain_collision: which robot geoms collide with the terrain (``jaxloco.robot``). The
+        default, ``"feet"``, is the cheapest (the choice of MuJoCo Playground's Go1 too): each
+        extra pair against a heightfield costs (``bench/results/physics.md``). Without leg
+        geoms, the paper's thigh/calf collision penalty is read from the terrain array instead:
+        a link collides when its test points (mid-thigh and knee; mid-calf) come within
+        ``leg_radius`` of the ground. With leg geoms, MJX's contacts are counted.
+      leg_radius: m, radius of the legs for the terrain-array collision test.
+      spawn_xy_range: m, spawn offset from the tile centre, uniform in ``[-r, r]^2``.
+      spawn_yaw_range: rad, spawn heading uniform in ``[-r, r]`` (0: facing world +x).
+      max_push_steps: physics-free bound on a push's length in control steps (derived).
+    """
+
+    sim_dt: float = 0.005
+    substeps: int = 4
+    episode_length_s: float = 20.0
+    stability: str = "cop"
+    min_contact_force: float = 1.0
+    max_tilt: float = 1.0
+    terrain_collision: str = "feet"
+    leg_radius: float = 0.02
+    spawn_xy_range: float = 0.5
+    spawn_yaw_range: float = float(np.pi)
+    terrain: terrain_lib.TerrainConfig = terrain_lib.TerrainConfig()
+    commands: commands.CommandConfig = commands.CommandConfig()
+    rewards: rewards.RewardWeights = rewards.RewardWeights()
+    randomization: randomization.RandomizationConfig = randomization.RandomizationConfig()
+    robot: robot.RobotConfig = robot.RobotConfig()
+    footmap: footmap.FootMapConfig = footmap.FootMapConfig()
+    obs_scales: ObsScales = ObsScales()
+    noise: NoiseConfig | None = NoiseConfig()
+
+    def __post_init__(self) -> None:
+        if self.stability not in STABILITY_CRITERIA:
+            raise ValueError(
+                f"EnvConfig: argument 'stability' must be one of {STABILITY_CRITERIA}; "
+                f"got {self.stability!r}"
+            )
+        if self.substeps < 1:
+            raise ValueError(f"EnvConfig: argument 'substeps' must be >= 1; got {self.substeps}")
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+        return self.sim_dt * self.substeps
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Control steps per episode."""
+        return int(round(self.episode_length_s / self.dt))
+
+
+class EnvMetrics(NamedTuple):
+    """What the step reports for logging, each ``()`` per robot."""
+
+    reward_terms: rewards.RewardTerms
+    terrain_level: jnp.ndarray
+    distance: jnp.ndarray
+    base_contact: jnp.ndarray
+    margin: jnp.ndarray
+    episode_done: jnp.ndarray
+    tracking_error: jnp.ndarray
+    power: jnp.ndarray
+
+
+@struct.dataclass
+class EnvState:
+    """One robot's state between control steps (add a leading axis for a batch).
+
+    Attributes:
+      data: the ``mjx.Data``.
+      obs: the observation at this state.
+      reward: ``()`` reward of the step that led here.
+      termination: ``()`` float, 1 if that step ended the episode by failure.
+      truncation: ``()`` float, 1 if it ended by time-out (bootstrap the value).
+      W_command: ``(3,)`` the stored command (world frame in global mode, base frame in local).
+      action_history: ``(3, 12)`` the last actions, newest first.
+      last_qd: ``(12,)`` rad/s joint velocities of the previous control step.
+      params: this robot's randomized ``RobotParams``.
+      push_force: ``(3,)`` N, the push on the trunk now (world frame).
+      push_steps_left: ``()`` int32, control steps the push still lasts.
+      terrain_type, terrain_level: ``()`` int32, the robot's tile in the curriculum grid.
+      W_start_xy: ``(2,)`` m, where the episode started.
+      step_count: ``()`` int32, control steps into the episode.
+      key: the robot's PRNG key.
+      metrics: ``EnvMetrics`` of the step that led here.
+    """
+
+    data: mjx.Data
+    obs: Observation
+    reward: jnp.ndarray
+    termination: jnp.ndarray
+    truncation: jnp.ndarray
+    W_command: jnp.ndarray
+    action_history: jnp.ndarray
+    last_qd: jnp.ndarray
+    params: randomization.RobotParams
+    push_force: jnp.ndarray
+    push_steps_left: jnp.ndarray
+    terrain_type: jnp.ndarray
+    terrain_level: jnp.ndarray
+    W_start_xy: jnp.ndarray
+    step_count: jnp.ndarray
+    key: jax.Array
+    metrics: EnvMetrics
+
+
+class _Episode(NamedTuple):
+    """The per-episode variables a spawn sets."""
+
+    qpos: jnp.ndarray
+    qvel: jnp.ndarray
+    W_command: jnp.ndarray
+    params: randomization.RobotParams
+    terrain_type: jnp.ndarray
+    terrain_level: jnp.ndarray
+    W_start_xy: jnp.ndarray
+
+
+def _trunk_corners(half_extents) -> np.ndarray:
+    hx, hy, hz = half_extents
+    return np.array(
+        [[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
+        np.float32,
+    )
+
+
+class LocomotionEnv:
+    """The MJX environment. Construct once (host work: terrain, model), then jit ``reset``/``step``.
+
+    Args:
+      config: the environment configuration.
+      terrain_key: seed of the terrain grid (an int or a PRNG key).
+      grid: an already built ``TerrainGrid`` (e.g. an evaluation grid); overrides
+        ``config.terrain``.
+    """
+
+    def __init__(
+        self,
+        config: EnvConfig = EnvConfig(),
+        terrain_key: int | jax.Array = 0,
+        grid: terrain_lib.TerrainGrid | None = None,
+    ):
+        self.config = config
+        if grid is None:
+            key = jax.random.PRNGKey(terrain_key) if isinstance(terrain_key, int) else terrain_key
+            grid = terrain_lib.build_grid(key, config.terrain)
+        self.grid = grid
+        hf = terrain_lib.to_hfield(grid)
+        self.mj_model = robot.build_model(
+            hfield_data=hf.data,
+            hfield_size=hf.size,
+            hfield_pos=hf.pos,
+            terrain_collision=config.terrain_collision,
+            timestep=config.sim_dt,
+        )
+        self.index = robot.robot_index(self.mj_model)
+        self.model = mjx.put_model(self.mj_model, impl="jax")
+        self._data0 = mjx.make_data(self.model)
+        rc = config.robot
+        self.q_default = jnp.asarray(rc.default_joint_angles, jnp.float32)
+        self.scan_xy = config.footmap.grid()
+        self._scan_axes = config.footmap.axes()
+        nbody = self.mj_model.nbody
+        self._robot_bodies = np.arange(nbody) >= int(self.index.trunk_body)
+        self._trunk_corners = jnp.asarray(_trunk_corners(self.index.trunk_half_extents))
+        self._num_types = len(grid.type_names)
+        self._num_levels = int(grid.tile_origins.shape[0])
+        self._legs_collide = any(
+            part in robot.TERRAIN_COLLISION[config.terrain_collision] for part in ("thigh", "knee")
+        )
+
+    # ------------------------------------------------------------------ spawning
+    def _sample_episode(self, key, terrain_type, terrain_level) -> _Episode:
+        cfg, rc = self.config, self.config.robot
+        k_params, k_xy, k_yaw, k_q, k_cmd = jax.random.split(key, 5)
+        params = randomization.sample_params(
+            k_params,
+            cfg.randomization,
+            nbody=self.mj_model.nbody,
+            robot_bodies=self._robot_bodies,
+            sim_dt=cfg.sim_dt,
+            default_friction=float(self.mj_model.geom_friction[0, 0]),
+        )
+        origin = self.grid.tile_origins[terrain_level, terrain_type]
+        r = cfg.spawn_xy_range
+        xy = origin[:2] + jax.random.uniform(k_xy, (2,), minval=-r, maxval=r)
+        ry = cfg.spawn_yaw_range
+        yaw = jax.random.uniform(k_yaw, (), minval=-ry, maxval=ry)
+        ground = terrain_lib.sample_heights(self.grid, xy)
+        pos = jnp.concatenate([xy, (ground + rc.start_height)[None]])
+        quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+        scale_rng = cfg.randomization.init_joint_scale
+        scale = (
+            jnp.ones(12)
+            if scale_rng is None
+            else jax.random.uniform(k_q, (12,), minval=scale_rng[0], maxval=scale_rng[1])
+        )
+        lo, hi = self.index.joint_range[:, 0], self.index.joint_range[:, 1]
+        q = jnp.clip(self.q_default * scale, lo, hi)
+        qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
+        qpos = qpos.at[0:3].set(pos).at[3:7].set(quat).at[self.index.qpos_adr].set(q)
+        qvel = jnp.zeros(self.mj_model.nv, jnp.float32)
+        return _Episode(
+            qpos=qpos,
+            qvel=qvel,
+            W_command=commands.sample_command(k_cmd, cfg.commands),
+            params=params,
+            terrain_type=jnp.asarray(terrain_type, jnp.int32),
+            terrain_level=jnp.asarray(terrain_level, jnp.int32),
+            W_start_xy=xy,
+        )
+
+    def reset(self, key: jax.Array) -> EnvState:
+        """A new episode for one robot: terrain type drawn by the grid's proportions, a starting
+        level in ``0..config.terrain.max_init_level``, spawn, command.
+
+        Args:
+          key: PRNG key.
+
+        Returns:
+          The ``EnvState`` at the episode's start (reward 0, not done).
+        """
+        k_type, k_level, k_rest = jax.random.split(key, 3)
+        ttype = jax.random.choice(k_type, self._num_types, p=self.grid.type_weights)
+        max_level = min(self.config.terrain.max_init_level, self._num_levels - 1)
+        level = jax.random.randint(k_level, (), 0, max_level + 1)
+        return self.reset_at(k_rest, ttype, level)
+
+    def reset_at(self, key: jax.Array, terrain_type, terrain_level) -> EnvState:
+        """A new episode for one robot on a chosen tile (evaluation uses this).
+
+        Args:
+          key: PRNG key.
+          terrain_type: ``()`` int, column of the grid (index into ``grid.type_names``).
+          terrain_level: ``()`` int, row of the grid (difficulty level).
+
+        Returns:
+          The ``EnvState`` at the episode's start.
+        """
+        k_ep, k_obs, k_next = jax.random.split(key, 3)
+        ep = self._sample_episode(k_ep, terrain_type, terrain_level)
+        data = self._data0.replace(qpos=ep.qpos, qvel=ep.qvel)
+        zeros12 = jnp.zeros(12, jnp.float32)
+        obs = self._observe(
+            k_obs, ep.qpos, ep.qvel, ep.W_command, zeros12, ep.params, jnp.zeros(3), jnp.zeros(4)
+        )
+        zero = jnp.float32(0.0)
+        metrics = EnvMetrics(
+            reward_terms=rewards.RewardTerms(*([zero] * len(rewards.RewardTerms._fields))),
+            terrain_level=ep.terrain_level.astype(jnp.float32),
+            distance=zero,
+            base_contact=zero,
+            margin=zero,
+            episode_done=zero,
+            tracking_error=zero,
+            power=zero,
+        )
+        return EnvState(
+            data=data,
+            obs=obs,
+            reward=zero,
+            termination=zero,
+            truncation=zero,
+            W_command=ep.W_command,
+            action_history=jnp.zeros((3, 12), jnp.float32),
+            last_qd=zeros12,
+            params=ep.params,
+            push_force=jnp.zeros(3, jnp.float32),
+            push_steps_left=jnp.int32(0),
+            terrain_type=ep.terrain_type,
+            terrain_level=ep.terrain_level,
+            W_start_xy=ep.W_start_xy,
+            step_count=jnp.int32(0),
+            key=k_next,
+            metrics=metrics,
+        )
+
+    # ------------------------------------------------------------------ observation
+    def _observe(self, key, qpos, qvel, W_command, last_action, params, push, contact):
+        cfg, s = self.config, self.config.obs_scales
+        idx = self.index
+        quat = qpos[3:7]
+        B_v = frames.rotate_inverse(quat, qvel[0:3])
+        B_w = qvel[3:6]
+        B_g = frames.rotate_inverse(quat, jnp.array([0.0, 0.0, -1.0]))
+        q = qpos[idx.qpos_adr]
+        qd = qvel[idx.qvel_adr]
+        yaw = frames.yaw_of(quat)
+        cmd = commands.command_observation(W_command, yaw, cfg.commands.mode)
+        k = jax.random.split(key, 7)
+        n = cfg.noise
+
+        def noisy(i, x, scale):
+            if n is None:
+                return x
+            return x + jax.random.uniform(k[i], x.shape, minval=-scale, maxval=scale)
+
+        q_meas = noisy(3, q, 0.0 if n is None else n.dof_pos)
+        proprio = jnp.concatenate(
+            [
+                noisy(0, B_v, 0.0 if n is None else n.lin_vel) * s.lin_vel,
+                noisy(1, B_w, 0.0 if n is None else n.ang_vel) * s.ang_vel,
+                noisy(2, B_g, 0.0 if n is None else n.gravity),
+                cmd * jnp.asarray(s.command),
+                (q_meas - self.q_default) * s.dof_pos,
+                noisy(4, qd, 0.0 if n is None else n.dof_vel) * s.dof_vel,
+                last_action,
+            ]
+        )
+        scan = terrain_lib.height_scan(
+            self.grid, qpos[0:3], yaw, self.scan_xy, drift=params.heightmap_drift
+        )
+        scan = scan.at[..., 2].set(noisy(5, scan[..., 2], 0.0 if n is None else n.height))
+        fmap = footmap.foot_map_from_joints(
+            q_meas,
+            quat,
+            self._scan_axes,
+            weight=cfg.footmap.weight,
+            sigma=cfg.footmap.sigma,
+        )
+        privileged = jnp.concatenate(
+            [
+                contact,
+                params.friction[None],
+                params.payload[None] / 2.0,
+                push / 30.0,
+                B_v,
+            ]
+        )
+        return Observation(proprio=proprio, scan_xyz=scan, footmap=fmap, privileged=privileged)
+
+    # ------------------------------------------------------------------ step
+    def _physics(self, state: EnvState, action: jnp.ndarray):
+        cfg, rc, idx = self.config, self.config.robot, self.index
+        history = jnp.concatenate([action[None], state.action_history[:-1]], axis=0)
+        model = randomization.apply_to_model(self.model, state.params, idx.trunk_body)
+        kp = rc.kp * state.params.kp_scale
+        kd = rc.kd * state.params.kd_scale
+        xfrc = jnp.zeros((self.mj_model.nbody, 6), jnp.float32)
+        xfrc = xfrc.at[idx.trunk_body, 0:3].set(state.push_force)
+
+        def substep(data, s):
+            # the action issued at control step t reaches the motors `delay` substeps later
+            lag = jnp.clip((state.params.delay - s + cfg.substeps - 1) // cfg.substeps, 0, 2)
+            a = history[lag]
+            tau = robot.pd_torque(
+                a,
+                data.qpos[idx.qpos_adr],
+                data.qvel[idx.qvel_adr],
+                q_default=self.q_default,
+                kp=kp,
+                kd=kd,
+                action_scale=rc.action_scale,
+                torque_limit=idx.torque_limit,
+                motor_strength=state.params.motor_strength,
+            )
+            data = data.replace(ctrl=jnp.zeros_like(data.ctrl).at[idx.actuator_ids].set(tau))
+            data = data.replace(xfrc_applied=xfrc)
+            data = mjx.step(model, data)
+            return data, tau
+
+        data, taus = jax.lax.scan(substep, state.data, jnp.arange(cfg.substeps))
+        return data, taus, history, model
+
+    def _stability_margin(self, data, W_feet, W_f_feet, in_contact):
+        crit = self.config.stability
+        if crit == "none":
+            return jnp.float32(0.0)
+        # relative to the base: float32 keeps ~1e-7 m there instead of ~1e-5 m at 100 m out.
+        # MuJoCo's contact normal forces are never negative, so the paper's "negative pressure"
+        # case cannot arise here; the CoP leaves the polygon only through sub-threshold feet.
+        base_xy = data.qpos[0:2]
+        feet_xy = W_feet[:, :2] - base_xy
+        if crit == "cop":
+            return stability.cop_margin(
+                feet_xy, W_f_feet[:, 2], min_force=self.config.min_contact_force
+            )
+        com = data.subtree_com[self.index.trunk_body]
+        if crit == "com":
+            return stability.com_margin(com[:2] - base_xy, feet_xy, in_contact)
+        height = com[2] - terrain_lib.sample_heights(self.grid, com[:2])
+        return stability.capture_point_margin(
+            com[:2] - base_xy, data.qvel[0:2], height, feet_xy, in_contact
+        )
+
+    def step(self, state: EnvState, action: jnp.ndarray) -> EnvState:
+        """Advance one robot by one control step (with auto-reset at the episode's end).
+
+        Args:
+          state: the robot's state.
+          action: ``(12,)`` policy output; joint targets are ``q_default + 0.25 * action``.
+
+        Returns:
+          The next state. Where the episode ended (``termination`` or ``truncation``), the state
+          is already the next episode's first; ``reward`` and the flags belong to the step taken.
+        """
+        cfg, rc, idx = self.config, self.config.robot, self.index
+        key, k_push, k_pushf, k_cmd, k_ep, k_lvl, k_obs = jax.random.split(state.key, 7)
+        action = jnp.clip(action, -100.0, 100.0)
+        data, taus, history, model = self._physics(state, action)
+
+        # -- measurements
+        qpos, qvel = data.qpos, data.qvel
+        quat = qpos[3:7]
+        B_v = frames.rotate_inverse(quat, qvel[0:3])
+        B_w = qvel[3:6]
+        B_g = frames.rotate_inverse(quat, jnp.array([0.0, 0.0, -1.0]))
+        q, qd = qpos[idx.qpos_adr], qvel[idx.qvel_adr]
+        yaw = frames.yaw_of(quat)
+        B_cmd = commands.command_observation(state.W_command, yaw, cfg.commands.mode)
+        W_f_feet = robot.foot_contact_forces(model, data, idx)
+        in_contact = W_f_feet[:, 2] > cfg.min_contact_force
+        # hip, thigh, calf and foot origins of each leg from the measured angles, world frame
+        W_links = qpos[0:3] + frames.rotate(quat[None, None], kinematics.leg_body_positions(q))
+        W_feet = W_links[:, 3]
+        n_coll = self._leg_collisions(model, data, W_links)
+        W_corners = qpos[0:3] + frames.rotate(quat, self._trunk_corners)
+        ground_corners = terrain_lib.sample_heights(self.grid, W_corners[:, :2])
+        base_contact = jnp.any(W_corners[:, 2] < ground_corners)
+        tilt = jnp.arccos(jnp.clip(-B_g[2], -1.0, 1.0))
+        scan_mean = jnp.mean(
+            terrain_lib.sample_heights(
+                self.grid,
+                qpos[0:2] + frames.yaw_to_world_xy(self.scan_xy, yaw),
+            )
+        )
+        margin = self._stability_margin(data, W_feet, W_f_feet, in_contact)
+
+        # -- rewards
+        terms = rewards.RewardTerms(
+            lin_vel_tracking=rewards.lin_vel_tracking(
+                B_cmd[:2], B_v[:2], cfg.rewards.tracking_sigma
+            ),
+            ang_vel_tracking=rewards.ang_vel_tracking(B_cmd[2], B_w[2], cfg.rewards.tracking_sigma),
+            lin_vel_z=rewards.lin_vel_z(B_v),
+            ang_vel_xy=rewards.ang_vel_xy(B_w),
+            torques=rewards.torques(taus[-1]),
+            joint_acc=rewards.joint_acc(qd, state.last_qd, cfg.dt),
+            base_height=rewards.base_height(qpos[2] - scan_mean, rc.base_height_target),
+            action_rate=rewards.action_rate(action, state.action_history[0]),
+            collisions=rewards.collisions(n_coll),
+            stumble=rewards.stumble(W_f_feet),
+            joint_error=rewards.joint_error(q, self.q_default),
+            stability=(
+                jnp.float32(0.0)
+                if cfg.stability == "none"
+                else stability.stability_reward(margin)
+            ),
+        )
+        reward, weighted = rewards.total_reward(terms, cfg.rewards, cfg.dt)
+
+        # -- episode end
+        step_count = state.step_count + 1
+        termination = base_contact | (tilt > cfg.max_tilt) | ~jnp.all(jnp.isfinite(qpos))
+        truncation = (step_count >= cfg.max_episode_steps) & ~termination
+        done = termination | truncation
+
+        # -- commands and pushes within the episode
+        resample = (step_count % int(round(cfg.commands.resampling_time / cfg.dt))) == 0
+        W_command = commands.resample_where(k_cmd, state.W_command, resample, cfg.commands)
+        push_force, push_left = self._update_push(k_push, k_pushf, state)
+
+        # -- auto-reset: the curriculum moves the level, then a fresh episode replaces this one
+        distance = jnp.linalg.norm(qpos[0:2] - state.W_start_xy)
+        commanded = jnp.linalg.norm(state.W_command[:2]) * cfg.episode_length_s
+        new_level = terrain_lib.update_levels(
+            k_lvl,
+            state.terrain_level,
+            distance,
+            commanded,
+            tile_size=self.grid.tile_size,
+            num_levels=self._num_levels,
+        )
+        ep = self._sample_episode(k_ep, state.terrain_type, new_level)
+
+        def pick(fresh, kept):
+            return jnp.where(done, fresh, kept)
+
+        qpos_n = pick(ep.qpos, jnp.where(jnp.isfinite(qpos), qpos, 0.0))
+        qvel_n = pick(ep.qvel, jnp.where(jnp.isfinite(qvel), qvel, 0.0))
+        data = data.replace(
+            qpos=qpos_n,
+            qvel=qvel_n,
+            time=pick(0.0, data.time),
+            qacc_warmstart=pick(jnp.zeros_like(data.qacc_warmstart), data.qacc_warmstart),
+        )
+        params = jax.tree.map(pick, ep.params, state.params)
+        W_command = pick(ep.W_command, W_command)
+        history = pick(jnp.zeros_like(history), history)
+        push_force = pick(jnp.zeros(3), push_force)
+        push_left = pick(0, push_left)
+        obs = self._observe(
+            k_obs,
+            qpos_n,
+            qvel_n,
+            W_command,
+            history[0],
+            params,
+            push_force,
+            pick(jnp.zeros(4), in_contact.astype(jnp.float32)),
+        )
+        joint_power = jnp.sum(jnp.abs(taus[-1] * qd))
+        metrics = EnvMetrics(
+            reward_terms=weighted,
+            terrain_level=state.terrain_level.astype(jnp.float32),
+            distance=distance,
+            base_contact=base_contact.astype(jnp.float32),
+            margin=margin,
+            episode_done=done.astype(jnp.float32),
+            tracking_error=jnp.linalg.norm(B_cmd[:2] - B_v[:2]),
+            power=joint_power,
+        )
+        return EnvState(
+            data=data,
+            obs=obs,
+            reward=reward,
+            termination=termination.astype(jnp.float32),
+            truncation=truncation.astype(jnp.float32),
+            W_command=W_command,
+            action_history=history,
+            last_qd=pick(jnp.zeros(12), qd),
+            params=params,
+            push_force=push_force,
+            push_steps_left=push_left,
+            terrain_type=state.terrain_type,
+            terrain_level=pick(new_level, state.terrain_level),
+            W_start_xy=pick(ep.W_start_xy, state.W_start_xy),
+            step_count=pick(0, step_count),
+            key=key,
+            metrics=metrics,
+        )
+
+    def _leg_collisions(self, model, data, W_links) -> jnp.ndarray:
+        """Number of thighs and calves touching the terrain (the collision penalty's count)."""
+        if self._legs_collide:
+            return robot.collision_counts(model, data, self.index)
+        thigh, knee, foot = W_links[:, 1], W_links[:, 2], W_links[:, 3]
+        points = jnp.stack([(thigh + knee) / 2, knee, (knee + foot) / 2], axis=1)  # (4, 3, 3)
+        ground = terrain_lib.sample_heights(self.grid, points[..., :2])
+        touch = points[..., 2] - self.config.leg_radius < ground
+        thigh_hit = touch[:, 0] | touch[:, 1]
+        calf_hit = touch[:, 2]
+        return jnp.sum(thigh_hit) + jnp.sum(calf_hit)
+
+    def _update_push(self, k_start, k_force, state: EnvState):
+        rcfg, dt = self.config.randomization, self.config.dt
+        if rcfg.push_force_n is None:
+            return jnp.zeros(3), jnp.int32(0)
+        left = jnp.maximum(state.push_steps_left - 1, 0)
+        start = (left == 0) & (jax.random.uniform(k_start) < dt / rcfg.push_interval_s)
+        f = rcfg.push_force_n
+        new_force = jax.random.uniform(k_force, (3,), minval=-f, maxval=f)
+        duration = jnp.int32(max(1, round(rcfg.push_duration_s / dt)))
+        force = jnp.where(start, new_force, jnp.where(left > 0, state.push_force, 0.0))
+        return force, jnp.where(start, duration, left)
+
+
+_ARRAY_FIELDS = ("model", "grid", "_data0", "q_default", "scan_xy", "_scan_axes", "_trunk_corners")
+
+
+def _flatten_env(env: LocomotionEnv):
+    children = tuple(getattr(env, f) for f in _ARRAY_FIELDS)
+    static = {k: v for k, v in env.__dict__.items() if k not in _ARRAY_FIELDS}
+    return children, _Static(static)
+
+
+def _unflatten_env(static: _Static, children) -> LocomotionEnv:
+    env = object.__new__(LocomotionEnv)
+    env.__dict__.update(static.values)
+    env.__dict__.update(zip(_ARRAY_FIELDS, children, strict=True))
+    return env
+
+
+class _Static:
+    """The environment's non-array attributes, compared by identity (jit's cache key)."""
+
+    def __init__(self, values: dict):
+        self.values = values
+
+    def __eq__(self, other):
+        return isinstance(other, _Static) and all(
+            self.values[k] is other.values.get(k) for k in self.values
+        )
+
+    def __hash__(self):
+        return hash(tuple(id(v) for v in self.values.values()))
+
+
+# The environment is a pytree whose leaves are the MJX model and the terrain arrays, so jitted
+# functions can take it as an argument instead of baking megabytes of heightfield into the
+# compiled program as constants.
+jax.tree_util.register_pytree_node(LocomotionEnv, _flatten_env, _unflatten_env)
+
+
+@jax.jit
+def _batched_reset(env: LocomotionEnv, keys: jax.Array) -> EnvState:
+    return jax.vmap(env.reset)(keys)
+
+
+@jax.jit
+def _batched_step(env: LocomotionEnv, state: EnvState, action: jnp.ndarray) -> EnvState:
+    return jax.vmap(env.step)(state, action)
+
+
+def vmapped(env: LocomotionEnv):
+    """Jitted ``(reset, step)`` over a leading robot axis: ``reset(keys (B,))``, ``step(s, a)``.
+
+    The environment travels as an argument (a pytree), so one compilation serves every
+    environment built from the same configuration objects.
+    """
+    return (
+        lambda keys: _batched_reset(env, keys),
+        lambda state, action: _batched_step(env, state, action),
+    )

@@ -1,0 +1,193 @@
+"""The MJX environment on CPU: jit, shapes, stability on every terrain, rewards, episode ends,
+global commands and the curriculum.
+
+One environment (every training and OOD terrain, tiny tiles) is compiled once for the module: the
+MJX step costs about a minute to compile on a 2-core CPU.
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxloco import commands, frames, rewards, terrain
+from jaxloco import env as env_lib
+from jaxloco.observation import PROPRIO_DIM, SCAN_SHAPE
+
+NUM_ROBOTS = 15
+
+TERRAIN = dataclasses.replace(
+    terrain.TEST,
+    types=terrain.TRAINING_TYPES + terrain.OOD_TYPES,
+    proportions=(1.0,) * (len(terrain.TRAINING_TYPES) + len(terrain.OOD_TYPES)),
+)
+
+
+@pytest.fixture(scope="module")
+def env():
+    return env_lib.LocomotionEnv(env_lib.EnvConfig(terrain=TERRAIN), terrain_key=0)
+
+
+@pytest.fixture(scope="module")
+def fns(env):
+    return env_lib.vmapped(env)
+
+
+@pytest.fixture(scope="module")
+def start(env, fns):
+    """One robot on level 0 of every terrain type, through ``reset_at``."""
+    reset_at = jax.jit(jax.vmap(env.reset_at))
+    keys = jax.random.split(jax.random.PRNGKey(1), NUM_ROBOTS)
+    types = jnp.arange(NUM_ROBOTS) % len(env.grid.type_names)
+    return reset_at(keys, types, jnp.zeros(NUM_ROBOTS, jnp.int32))
+
+
+def _with(state, **changes):
+    return state.replace(**changes)
+
+
+def test_reset_and_step_shapes(env, fns, start):
+    reset, step = fns
+    s = reset(jax.random.split(jax.random.PRNGKey(0), 3))
+    assert s.obs.proprio.shape == (3, PROPRIO_DIM)
+    assert s.obs.scan_xyz.shape == (3, *SCAN_SHAPE, 3)
+    assert s.obs.footmap.shape == (3, *SCAN_SHAPE, 4)
+    assert s.obs.privileged.shape == (3, env_lib.NUM_PRIVILEGED)
+    s2 = step(start, jnp.zeros((NUM_ROBOTS, 12)))
+    for leaf in jax.tree.leaves(s2.obs) + [s2.reward, s2.termination, s2.truncation]:
+        assert leaf.shape[0] == NUM_ROBOTS
+        assert bool(jnp.all(jnp.isfinite(leaf)))
+
+
+def test_no_nan_after_hundreds_of_random_steps_on_every_terrain(env, fns, start):
+    _, step = fns
+
+    @jax.jit
+    def run(state, key):
+        def body(s, k):
+            a = jax.random.normal(k, (NUM_ROBOTS, 12))
+            s = step(s, a)
+            return s, (s.reward, s.termination)
+
+        return jax.lax.scan(body, state, jax.random.split(key, 200))
+
+    final, (rew, term) = run(start, jax.random.PRNGKey(2))
+    for leaf in jax.tree.leaves(final.obs) + [final.data.qpos, final.data.qvel]:
+        assert bool(jnp.all(jnp.isfinite(leaf)))
+    assert bool(jnp.all(jnp.isfinite(rew)))
+    assert bool(jnp.all(rew >= 0.0))  # only_positive_rewards clips the total at 0
+    # random actions on hard terrain do end some episodes; the auto-reset keeps them going
+    assert float(jnp.sum(term)) > 0
+
+
+def test_every_reward_term_is_present_with_the_papers_weight(env, fns, start):
+    _, step = fns
+    s = step(start, jnp.zeros((NUM_ROBOTS, 12)))
+    names = set(s.metrics.reward_terms._fields)
+    paper = {
+        "lin_vel_tracking": 1.5,
+        "ang_vel_tracking": 0.5,
+        "lin_vel_z": -1.0,
+        "ang_vel_xy": -0.05,
+        "torques": -1e-4,
+        "joint_acc": -2.5e-7,
+        "base_height": -1.0,
+        "action_rate": -0.03,
+        "collisions": -1.0,
+        "stumble": -0.1,
+        "joint_error": -0.04,
+        "stability": 1.0,
+    }
+    assert names == set(paper)
+    w = env.config.rewards
+    for name, weight in paper.items():
+        assert getattr(w, name) == pytest.approx(weight)
+    # a standing robot collects tracking reward only as far as its command is near zero, and
+    # pays torque and joint-error penalties: check signs term by term
+    t = s.metrics.reward_terms
+    assert bool(jnp.all(t.lin_vel_tracking >= 0)) and bool(jnp.all(t.torques <= 0))
+    assert bool(jnp.all(t.joint_error <= 0)) and bool(jnp.all(t.collisions <= 0))
+
+
+def test_dropping_the_robot_on_its_back_terminates(env, fns, start):
+    _, step = fns
+    # upside down (180 degrees about x), 0.15 m above the ground of its spawn
+    qpos = start.data.qpos
+    flipped = jnp.array([0.0, 1.0, 0.0, 0.0])
+    qpos = qpos.at[:, 3:7].set(flipped).at[:, 2].add(-0.25)
+    s = _with(start, data=start.data.replace(qpos=qpos))
+    terminated = jnp.zeros(NUM_ROBOTS, bool)
+    for _ in range(25):
+        s = step(s, jnp.zeros((NUM_ROBOTS, 12)))
+        terminated |= s.termination > 0
+    assert bool(jnp.all(terminated))
+    assert bool(jnp.all(s.truncation == 0))
+
+
+def test_a_robot_turning_in_place_sees_its_world_command_rotate(env, fns, start):
+    _, step = fns
+    world_cmd = jnp.tile(jnp.array([1.0, 0.0, 0.0]), (NUM_ROBOTS, 1))
+    s = _with(start, W_command=world_cmd)
+    yaws = jnp.linspace(-3.0, 3.0, NUM_ROBOTS)
+    quat = jnp.stack([jnp.cos(yaws / 2), 0 * yaws, 0 * yaws, jnp.sin(yaws / 2)], -1)
+    s = _with(s, data=s.data.replace(qpos=s.data.qpos.at[:, 3:7].set(quat)))
+    s = step(s, jnp.zeros((NUM_ROBOTS, 12)))
+    # the observed command (proprio[9:12] scaled by (2, 2, 0.25)) is the world command in the
+    # heading frame of the robot after the step
+    yaw_now = frames.yaw_of(s.data.qpos[:, 3:7])
+    expected = commands.world_to_local_command(world_cmd, yaw_now)
+    observed = s.obs.proprio[:, 9:12] / jnp.array([2.0, 2.0, 0.25])
+    alive = s.termination == 0
+    err = jnp.abs(observed - expected).max(-1)
+    # the observation noise is off for commands, so this is exact up to float32
+    assert bool(jnp.all(jnp.where(alive, err, 0.0) < 1e-4))
+    # it really rotates: robots facing away from +x see a negative forward command
+    back = jnp.abs(yaw_now) > 2.0
+    assert bool(jnp.all(jnp.where(back & alive, observed[:, 0] < -0.3, True)))
+
+
+def test_curriculum_levels_move_both_ways(env, fns, start):
+    _, step = fns
+    n = NUM_ROBOTS
+    last = env.config.max_episode_steps - 1
+    level = jnp.ones(n, jnp.int32)
+    half = n // 2
+    xy = start.data.qpos[:, 0:2]
+    # the first half "walked" 5 m (> half a 4 m tile): up; the second half did not move under a
+    # 1 m/s command (< half of 20 m): down
+    start_xy = jnp.where((jnp.arange(n) < half)[:, None], xy - jnp.array([5.0, 0.0]), xy)
+    s = _with(
+        start,
+        step_count=jnp.full(n, last, jnp.int32),
+        terrain_level=level,
+        W_start_xy=start_xy,
+        W_command=jnp.tile(jnp.array([1.0, 0.0, 0.0]), (n, 1)),
+    )
+    s = step(s, jnp.zeros((n, 12)))
+    ended = (s.truncation > 0) & (s.termination == 0)
+    up = np.asarray(s.terrain_level[:half])[np.asarray(ended[:half])]
+    down = np.asarray(s.terrain_level[half:])[np.asarray(ended[half:])]
+    assert up.size > 0 and down.size > 0
+    assert np.all(up == 2)
+    assert np.all(down == 0)
+    # a respawned robot starts a new episode
+    assert bool(jnp.all(jnp.where(ended, s.step_count == 0, True)))
+
+
+def test_reward_terms_sum_to_the_reward(env, fns, start):
+    _, step = fns
+    s = step(start, 0.3 * jnp.ones((NUM_ROBOTS, 12)))
+    total = sum(s.metrics.reward_terms)
+    np.testing.assert_allclose(s.reward, jnp.maximum(total, 0.0), rtol=1e-5, atol=1e-7)
+
+
+def test_config_rejects_unknown_stability_criterion():
+    with pytest.raises(ValueError, match="'stability'"):
+        env_lib.EnvConfig(stability="zmp")
+
+
+def test_reward_weights_are_one_config():
+    # the environment reads its weights from RewardWeights only
+    assert env_lib.EnvConfig().rewards == rewards.RewardWeights()

@@ -1,0 +1,121 @@
+"""Running mean / variance of feature vectors, as pure functions on pytrees.
+
+The statistics are kept per feature (the last axis of every leaf); every other axis of a batch
+is a sample axis. Batches are merged with the parallel form of Welford's algorithm (Chan et al.
+1979), so the result equals the mean and the (population) variance of all samples seen, whatever
+the batch sizes, and no per-sample loop is needed.
+
+``jaxloco.ppo`` keeps one :class:`RunningStats` over ``(Observation.proprio,
+Observation.privileged)``; any pytree of ``(..., F)`` arrays works.
+
+Example::
+
+    stats = init((jnp.zeros(48), jnp.zeros(7)))          # feature shapes (48,), (7,)
+    stats = update(stats, (proprio_TB48, privileged_TB7)) # any leading axes
+    proprio_n, privileged_n = normalize(stats, (proprio, privileged))
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+__all__ = ["RunningStats", "init", "update", "normalize", "denormalize"]
+
+PyTree = Any
+
+
+class RunningStats(NamedTuple):
+    """Statistics of every sample seen so far.
+
+    Attributes:
+      count: ``()`` float32 number of samples merged (0 at init). float32 keeps ratios exact
+        enough for ~1e9 samples; the mean and variance are unbiased by its rounding.
+      mean: pytree like the features, ``(F,)`` leaves.
+      var: pytree like the features, ``(F,)`` population variance (1 at init).
+    """
+
+    count: jnp.ndarray
+    mean: PyTree
+    var: PyTree
+
+
+def init(example: PyTree) -> RunningStats:
+    """Empty statistics for features shaped like ``example``'s last axes.
+
+    Args:
+      example: pytree of arrays ``(..., F)``; only the last axis's size is used.
+
+    Returns:
+      ``RunningStats`` with count 0, mean 0 and variance 1 (so :func:`normalize` is the identity
+      before the first :func:`update`).
+    """
+    mean = jax.tree.map(lambda x: jnp.zeros(jnp.shape(x)[-1:], jnp.float32), example)
+    var = jax.tree.map(lambda x: jnp.ones(jnp.shape(x)[-1:], jnp.float32), example)
+    return RunningStats(jnp.zeros((), jnp.float32), mean, var)
+
+
+def update(stats: RunningStats, batch: PyTree) -> RunningStats:
+    """Merge a batch of samples into the statistics (parallel Welford / Chan update).
+
+    Args:
+      stats: the current statistics.
+      batch: pytree like ``stats.mean`` with leaves ``(..., F)``; all leaves must have the same
+        number of samples (product of the leading axes).
+
+    Returns:
+      The statistics of the old samples together with the batch's.
+    """
+    treedef = jax.tree.structure(stats.mean)
+    means = treedef.flatten_up_to(stats.mean)
+    variances = treedef.flatten_up_to(stats.var)
+    xs = [jnp.asarray(x) for x in treedef.flatten_up_to(batch)]
+    if not xs:
+        return stats
+    counts = {math.prod(x.shape[:-1]) for x in xs}
+    if len(counts) != 1:
+        shapes = [tuple(x.shape) for x in xs]
+        raise ValueError(f"update: argument 'batch' leaves hold different sample counts: {shapes}")
+    n = counts.pop()
+    if n == 0:
+        return stats
+    total = stats.count + n
+    w = n / total
+    new_mean, new_var = [], []
+    for mean, var, x in zip(means, variances, xs, strict=True):
+        x = x.reshape(n, x.shape[-1]).astype(jnp.float32)
+        b_mean = jnp.mean(x, axis=0)
+        b_var = jnp.mean(jnp.square(x - b_mean), axis=0)
+        delta = b_mean - mean
+        new_mean.append(mean + delta * w)
+        new_var.append(var * (1.0 - w) + b_var * w + jnp.square(delta) * w * (1.0 - w))
+    new_mean = treedef.unflatten(new_mean)
+    new_var = treedef.unflatten(new_var)
+    return RunningStats(total, new_mean, new_var)
+
+
+def normalize(stats: RunningStats, x: PyTree, clip: float = 10.0, eps: float = 1e-4) -> PyTree:
+    """``clip((x - mean) / sqrt(var + eps), -clip, clip)`` leaf by leaf.
+
+    Args:
+      stats: the statistics.
+      x: pytree like ``stats.mean`` with leaves ``(..., F)``.
+      clip: bound of the normalised values (10, as Stable-Baselines' VecNormalize).
+      eps: added to the variance; a constant feature (variance 0) maps to 0, and the largest gain
+        is ``1 / sqrt(eps)`` = 100.
+
+    Returns:
+      Pytree like ``x``, float32.
+    """
+    return jax.tree.map(
+        lambda v, m, s: jnp.clip((v - m) * jax.lax.rsqrt(s + eps), -clip, clip),
+        x, stats.mean, stats.var,
+    )
+
+
+def denormalize(stats: RunningStats, x: PyTree, eps: float = 1e-4) -> PyTree:
+    """Inverse of :func:`normalize` (for unclipped values): ``x * sqrt(var + eps) + mean``."""
+    return jax.tree.map(lambda v, m, s: v * jnp.sqrt(s + eps) + m, x, stats.mean, stats.var)

@@ -1,0 +1,220 @@
+"""Laws of the encoders and the Gaussian actor-critic in ``jaxloco.networks``."""
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from jaxloco import networks
+from jaxloco.networks import NetworkConfig, make_actor_critic, param_count
+from jaxloco.observation import Observation
+
+PRIVILEGED_DIM = 5
+PAPER_ENCODERS = ("footmap_attention", "attention", "cnn", "mlp", "transformer")
+
+
+def _obs(batch, seed=0, privileged_dim=PRIVILEGED_DIM):
+    """A random Observation; numpy draws it (eager jax.random compiles a kernel per shape)."""
+    rng = np.random.default_rng(seed)
+    scan = 0.3 * rng.normal(size=(*batch, 17, 11, 3)) - np.array([0.0, 0.0, 0.3])
+    obs = Observation(
+        proprio=rng.normal(size=(*batch, 48)),
+        scan_xyz=scan,
+        footmap=10.0 * rng.uniform(size=(*batch, 17, 11, 4)),
+        privileged=rng.normal(size=(*batch, privileged_dim)),
+    )
+    return jax.tree.map(lambda x: x.astype(np.float32), obs)
+
+
+@functools.cache
+def _built(encoder, **overrides):
+    """``(net, params, jitted apply)``, built once per module run (compiles are the cost here)."""
+    net = make_actor_critic(NetworkConfig(encoder=encoder, **overrides))
+    params = jax.jit(net.init)(jax.random.key(0), _obs((1,)))
+    return net, params, jax.jit(net.apply)
+
+
+@pytest.mark.parametrize("encoder", networks.ENCODERS)
+def test_output_shapes_for_any_batch_axes(encoder):
+    net, params, apply = _built(encoder)
+    for batch in [(), (2, 3)]:
+        mean, log_std, value = apply(params, _obs(batch))
+        assert mean.shape == (*batch, 12)
+        assert log_std.shape == (*batch, 12)
+        assert value.shape == batch
+        for x in (mean, log_std, value):
+            assert np.all(np.isfinite(x))
+    # Batch axes are only flattened: a batch gives what each of its samples gives alone.
+    obs = _obs((2, 3))
+    mean, _, value = apply(params, obs)
+    for i, j in ((0, 0), (1, 2)):
+        m_ij, _, v_ij = apply(params, jax.tree.map(lambda x, i=i, j=j: x[i, j], obs))
+        np.testing.assert_allclose(m_ij, mean[i, j], rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(v_ij, value[i, j], rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("encoder", networks.ENCODERS)
+def test_initial_policy_is_unit_gaussian_around_a_small_mean(encoder):
+    _, params, apply = _built(encoder)
+    mean, log_std, _ = apply(params, _obs((2, 3), seed=4))
+    np.testing.assert_allclose(log_std, 0.0)  # init std 1.0
+    assert float(jnp.max(jnp.abs(mean))) < 0.5  # policy head scaled by 0.01
+
+
+@pytest.mark.parametrize("encoder", ["footmap_attention", "cnn", "transformer"])
+def test_convolution_implementations_agree(encoder):
+    # im2col (the CPU default) and XLA's convolution share parameters and give the same result;
+    # the three encoders cover 5x5 stride 1, 5x5 stride 2 and 3x3 stride 2.
+    obs = _obs((2, 3))
+    _, params, apply = _built(encoder, conv_impl="im2col")
+    _, _, apply_xla = _built(encoder, conv_impl="xla")
+    for a, b in zip(apply(params, obs), apply_xla(params, obs), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+
+
+def test_foot_map_moves_only_the_footmap_encoder():
+    obs = _obs((2, 3))
+    moved = obs._replace(footmap=np.roll(obs.footmap, 3, axis=-2) * 0.5)
+    changes = {}
+    for name in ("footmap_attention", "attention"):
+        _, params, apply = _built(name)
+        m0, _, v0 = apply(params, obs)
+        m1, _, v1 = apply(params, moved)
+        changes[name] = (float(jnp.max(jnp.abs(m1 - m0))), float(jnp.max(jnp.abs(v1 - v0))))
+    assert changes["footmap_attention"][0] > 1e-6 and changes["footmap_attention"][1] > 1e-6
+    assert changes["attention"] == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("encoder", ["footmap_attention", "mlp"])
+def test_privileged_input_changes_only_the_value(encoder):
+    obs = _obs((2, 3))
+    _, params, apply = _built(encoder)
+    m0, s0, v0 = apply(params, obs)
+    m1, s1, v1 = apply(params, obs._replace(privileged=obs.privileged + 1.0))
+    np.testing.assert_array_equal(m0, m1)
+    np.testing.assert_array_equal(s0, s1)
+    assert float(jnp.max(jnp.abs(v1 - v0))) > 1e-6
+
+
+def test_critic_without_privileged_ignores_it():
+    _, params, apply = _built("mlp", critic_privileged=False)
+    obs = _obs((2, 3))
+    _, _, v0 = apply(params, obs)
+    _, _, v1 = apply(params, obs._replace(privileged=obs.privileged + 1.0))
+    np.testing.assert_array_equal(v0, v1)
+
+
+def _split_counts(params):
+    p = params["params"]
+    parts = {k: param_count(p.get(k, {})) for k in ("actor_encoder", "critic_encoder", "policy",
+                                                   "value", "log_std")}
+    parts["total"] = param_count(params)
+    return parts
+
+
+def test_parameter_counts_are_in_a_sane_range(capsys):
+    rows = {name: _split_counts(_built(name)[1]) for name in networks.ENCODERS}
+    with capsys.disabled():
+        print(f"\nparameters (privileged dim {PRIVILEGED_DIM}):")
+        for name, c in rows.items():
+            print(f"  {name:18s} " + " ".join(f"{k}={v}" for k, v in c.items()))
+    # The paper's encoder: CNN 1*25*16+16 + 16*25*57+57, query 48*64+64, MHA 4 * (64*64+64).
+    assert rows["footmap_attention"]["actor_encoder"] == 416 + 22857 + 3136 + 16640
+    # AME: the CNN's last layer is 61 wide instead of 57: 4 more filters of 16*25 + 1.
+    ours = rows["footmap_attention"]
+    assert rows["attention"]["actor_encoder"] == ours["actor_encoder"] + 4 * 401
+    # Policy MLP [112 -> 512 -> 256 -> 128 -> 12].
+    assert rows["footmap_attention"]["policy"] == 112 * 512 + 512 + 131328 + 32896 + 128 * 12 + 12
+    assert rows["mlp"]["actor_encoder"] == 0
+    assert rows["mlp"]["policy"] == 235 * 512 + 512 + 131328 + 32896 + 1548
+    for name in PAPER_ENCODERS:
+        assert 3e5 < rows[name]["total"] < 1.5e6, name
+        assert rows[name]["log_std"] == 12
+    shared = make_actor_critic(NetworkConfig(share_encoder=True))
+    n_shared = param_count(jax.eval_shape(shared.init, jax.random.key(0), _obs((1,))))
+    assert n_shared == ours["total"] - ours["actor_encoder"]
+
+
+def test_second_call_does_not_recompile():
+    net, params, _ = _built("footmap_attention")
+    traces = []
+
+    def f(params, obs, key):
+        traces.append(1)
+        return net.sample_action(params, obs, key)
+
+    g = jax.jit(f)
+    jax.block_until_ready(g(params, _obs((2, 3), seed=1), jax.random.key(0)))
+    jax.block_until_ready(g(params, _obs((2, 3), seed=2), jax.random.key(1)))
+    assert len(traces) == 1
+
+
+def test_log_prob_entropy_and_samples_agree_with_the_gaussian():
+    net, params, _ = _built("mlp")
+    obs = _obs((4096,))
+    action, log_prob = jax.jit(net.sample_action)(params, obs, jax.random.key(1))
+    np.testing.assert_allclose(jax.jit(net.log_prob)(params, obs, action), log_prob, rtol=1e-5,
+                               atol=1e-5)
+    resid = action - jax.jit(net.mode)(params, obs)
+    np.testing.assert_allclose(jnp.std(resid, axis=0), 1.0, atol=0.05)  # init std 1.0
+    want = 12 * (0.5 + 0.5 * math.log(2 * math.pi))
+    np.testing.assert_allclose(jax.jit(net.entropy)(params, obs), want, rtol=1e-6)
+
+
+def test_unknown_encoder_names_the_argument():
+    with pytest.raises(ValueError, match="'config.encoder' is 'resnet'.*footmap_attention"):
+        make_actor_critic(NetworkConfig(encoder="resnet"))
+
+
+def test_bad_shapes_name_the_argument():
+    net, params, _ = _built("footmap_attention")
+    obs = _obs((2,))
+    bad = obs._replace(footmap=obs.footmap[..., :3])
+    want = r"'obs.footmap' has shape \(2, 17, 11, 3\); expected \(\.\.\., 17, 11, 4\)"
+    with pytest.raises(ValueError, match=want):
+        net.apply(params, bad)
+    with pytest.raises(ValueError, match="'obs.scan_xyz' has batch axes"):
+        net.apply(params, obs._replace(scan_xyz=obs.scan_xyz[:1]))
+    with pytest.raises(ValueError, match="'config.num_heads'"):
+        make_actor_critic(NetworkConfig(num_heads=5))
+
+
+def test_proprio_encoder_ignores_the_maps():
+    net = make_actor_critic(NetworkConfig(encoder="proprio", action_dim=2, policy_hidden=(8,),
+                                          critic_hidden=(8,)))
+    z = np.zeros((3, 0), np.float32)
+    obs = Observation(np.ones((3, 6), np.float32), z, z, z)
+    params = jax.jit(net.init)(jax.random.key(0), obs)
+    mean, log_std, value = jax.jit(net.apply)(params, obs)
+    assert mean.shape == (3, 2) and log_std.shape == (3, 2) and value.shape == (3,)
+
+
+def test_heights_are_legged_gyms_scan_observation():
+    # Base 0.30 m above flat ground: z = -0.30, legged_gym clip(0.30 - 0.5 - 0, -1, 1) * 5 = -1.0.
+    # A 0.6 m deep pit: z = -0.90 -> clip(0.90 - 0.5) * 5 = 2.0. A 0.2 m step up: z = -0.10 ->
+    # clip(-0.4) * 5 = -2.0. A wall: z = +1.0 -> clip(-1.5) * 5 = -5.0.
+    scan = np.zeros((4, 17, 11, 3), np.float32)
+    scan[..., 2] = np.array([-0.30, -0.90, -0.10, 1.0])[:, None, None]
+    h = networks.heights_from_scan(scan)
+    want = np.broadcast_to(np.array([-1.0, 2.0, -2.0, -5.0])[:, None, None], h.shape)
+    np.testing.assert_allclose(h, want, rtol=1e-5)
+
+
+vecs = hnp.arrays(np.float32, (3, 4), elements=st.floats(-2, 2, width=32))
+
+
+@given(vecs, vecs, vecs, vecs)
+def test_gaussian_kl_is_nonnegative_and_zero_on_the_diagonal(m0, s0, m1, s1):
+    kl = networks.gaussian_kl(m0, s0, m1, s1)
+    assert bool(jnp.all(kl >= -1e-4))
+    np.testing.assert_allclose(networks.gaussian_kl(m0, s0, m0, s0), 0.0, atol=1e-5)
+    # Against the closed form of one dimension, summed.
+    v0, v1 = np.exp(2 * s0.astype(np.float64)), np.exp(2 * s1.astype(np.float64))
+    want = np.sum(0.5 * (np.log(v1 / v0) + (v0 + (m0 - m1) ** 2) / v1 - 1.0), axis=-1)
+    np.testing.assert_allclose(kl, want, rtol=1e-3, atol=1e-3)

@@ -1,0 +1,64 @@
+"""Export a training run's policy: a small run directory that ``evaluate.py --run`` can read.
+
+A training checkpoint holds the whole carry (every robot's ``mjx.Data`` too: tens of MB at 4096
+robots). The export keeps what a user needs to run and study the policy: ``config.json``,
+``metrics.jsonl``, ``learning_curve.png`` and a checkpoint with the ``TrainState`` alone
+(parameters, optimiser state, observation normaliser).
+
+    python examples/export_policy.py runs/flat policies/flat
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import orbax.checkpoint as ocp
+
+from jaxloco import training
+from jaxloco.env import NUM_PRIVILEGED
+from jaxloco.observation import PROPRIO_DIM, SCAN_SHAPE, Observation
+
+
+def export(run_dir: Path, out_dir: Path, step: int | None = None) -> int:
+    """Write the policy of ``run_dir`` (newest checkpoint unless ``step``) into ``out_dir``."""
+    config = training.load_config(run_dir)
+    ppo = training.make_stage_ppo(config)
+    obs = Observation(
+        proprio=jnp.zeros(PROPRIO_DIM),
+        scan_xyz=jnp.zeros((*SCAN_SHAPE, 3)),
+        footmap=jnp.zeros((*SCAN_SHAPE, 4)),
+        privileged=jnp.zeros(NUM_PRIVILEGED),
+    )
+    state, got = training.restore_train_state(run_dir, ppo, obs, step)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name in ("config.json", "metrics.jsonl", "learning_curve.png"):
+        if (run_dir / name).exists():
+            shutil.copy(run_dir / name, out_dir / name)
+    manager = training.checkpoint_manager(out_dir, keep=1)
+    manager.save(
+        got,
+        args=ocp.args.Composite(
+            train_state=ocp.args.StandardSave(training._to_savable(jax.device_get(state))),
+            meta=ocp.args.JsonSave({"exported_from": str(run_dir), "step": got}),
+        ),
+    )
+    manager.wait_until_finished()
+    return got
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("out_dir", type=Path)
+    p.add_argument("--step", type=int, default=None)
+    args = p.parse_args()
+    step = export(args.run_dir, args.out_dir, args.step)
+    print(f"exported {args.run_dir} step {step} -> {args.out_dir}")
+
+
+if __name__ == "__main__":
+    main()

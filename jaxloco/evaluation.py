@@ -1,0 +1,778 @@
+"""The paper's evaluation protocol: success, survival, tracking error and power per terrain and
+level, and the stones velocity sweep; CSV, Markdown and plots.
+
+Protocol (the paper's section "Evaluation Details"):
+
+* ``"terrain"``: every terrain (the six training ones and the out-of-domain ones) at every
+  difficulty level 0..9, each level on its own (the robot never walks onto another level); N
+  robots (1000) per terrain and level spawn facing world +x and are commanded 1.0 m/s forward in
+  the world frame for 20 s, without domain randomization or observation noise, with the
+  deterministic policy (the Gaussian's mean). **success**: the base never touched the terrain
+  (the episode never terminated) and the robot ended more than 4 m from its start;
+  **survival**: the episode never terminated (base contact, or tilt beyond ``max_tilt``).
+* ``"velocity"``: stones at each level, commands 0.1..1.0 m/s; success: no termination and a
+  distance of more than half the commanded distance (``v * 20 s / 2``).
+* **tracking error** (m/s): mean over robot steps of ``|B_v_cmd_xy - B_v_xy|``
+  (``EnvMetrics.tracking_error``); **power** (W): mean of ``EnvMetrics.power``
+  (``sum |tau * qdot|``). Only each robot's first episode counts: the environment resets a robot
+  inside ``step`` when its episode ends, and everything after that is masked out.
+
+The evaluation grid (:func:`build_eval_grid`): one column per (terrain, level), ``rows`` copies
+of that tile along +x (the walking direction), so a robot walks 20 m over one difficulty; the
+tiles are those of ``jaxloco.terrain.build_grid`` with the same key (``terrain_seed``; training
+uses 0, evaluation 1 by default, i.e. unseen instances of the same terrain families). All
+(terrain, level) pairs share one environment and one compiled rollout; robots are simulated in
+chunks of ``batch_size``.
+
+Commands: the environment samples ``(v, 0, 0)`` with ``v = EvalConfig.velocity`` (its command
+ranges are set to that point); robots of the velocity sweep get their own ``v`` written into
+``EnvState.W_command`` and into the command entries of the first observation
+(:func:`set_commands`), since ``LocomotionEnv.reset_at`` takes no command.
+
+Example::
+
+    cfg = EvalConfig(terrains=("smooth", "stones"), levels=(0, 5), num_robots=100)
+    rows = evaluate_policy(constant_policy("zero"), EnvConfig(), cfg)
+    write_csv(rows, "results.csv"); print(markdown_tables(rows))
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxloco import commands as commands_lib
+from jaxloco import terrain as terrain_lib
+from jaxloco.env import EnvConfig, LocomotionEnv
+from jaxloco.networks import NetworkConfig, make_actor_critic
+from jaxloco.ppo import PPO, PPOConfig, make_ppo
+from jaxloco.randomization import NO_RANDOMIZATION
+
+__all__ = [
+    "EvalConfig",
+    "Policy",
+    "RobotOutcome",
+    "Task",
+    "CSV_COLUMNS",
+    "DUMMY_ACTIONS",
+    "constant_policy",
+    "load_policy",
+    "eval_env_config",
+    "build_eval_grid",
+    "make_tasks",
+    "set_commands",
+    "make_rollout",
+    "run_robots",
+    "summarize",
+    "evaluate_policy",
+    "write_csv",
+    "read_csv",
+    "markdown_tables",
+    "plot_results",
+    "render_gif",
+]
+
+CSV_COLUMNS = ("protocol", "method", "terrain", "level", "velocity", "success", "survival",
+               "tracking_error", "power", "n")
+"""Columns of the results CSV; success and survival are fractions in [0, 1]."""
+
+_PROPRIO_COMMAND = slice(9, 12)
+"""Where the command sits in ``Observation.proprio`` (``jaxloco.observation.PROPRIO_DIM``'s
+documented order: base lin vel 3, base ang vel 3, projected gravity 3, command 3, ...)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    """What to evaluate; defaults are the paper's protocol.
+
+    Attributes:
+      terrains: terrain names (keys of ``jaxloco.terrain.GENERATORS``).
+      levels: difficulty levels (each in ``[0, terrain.num_levels)``).
+      num_robots: robots per (terrain, level, velocity).
+      duration_s: s, commanded walk (and episode) length.
+      velocity: m/s, the forward command of the ``"terrain"`` protocol.
+      success_distance: m, the ``"terrain"`` protocol's distance threshold.
+      sweep_terrain: terrain of the velocity sweep (``None``: no sweep).
+      sweep_velocities: m/s, commands of the sweep.
+      sweep_levels: levels of the sweep (``None``: ``levels``).
+      batch_size: robots simulated at once (one compiled rollout of this size).
+      seed: seed of the robots' keys.
+      terrain_seed: seed of the evaluation tiles (training uses 0).
+      terrain: tile size, resolution, number of levels of the evaluation tiles.
+      observation_noise: keep the run's observation noise (default off, as legged_gym's play).
+    """
+
+    terrains: tuple[str, ...] = terrain_lib.TRAINING_TYPES + terrain_lib.OOD_TYPES
+    levels: tuple[int, ...] = tuple(range(10))
+    num_robots: int = 1000
+    duration_s: float = 20.0
+    velocity: float = 1.0
+    success_distance: float = 4.0
+    sweep_terrain: str | None = "stones"
+    sweep_velocities: tuple[float, ...] = tuple(round(0.1 * i, 1) for i in range(1, 11))
+    sweep_levels: tuple[int, ...] | None = None
+    batch_size: int = 4096
+    seed: int = 0
+    terrain_seed: int = 1
+    terrain: terrain_lib.TerrainConfig = terrain_lib.EVALUATION
+    observation_noise: bool = False
+
+    def __post_init__(self) -> None:
+        unknown = [t for t in self.terrains + ((self.sweep_terrain,) if self.sweep_terrain else ())
+                   if t not in terrain_lib.GENERATORS]
+        if unknown:
+            raise ValueError(f"EvalConfig: unknown terrains {unknown}; known: "
+                             f"{sorted(terrain_lib.GENERATORS)}")
+        bad = [v for v in self.all_levels if not 0 <= v < self.terrain.num_levels]
+        if bad:
+            raise ValueError(f"EvalConfig: levels {bad} outside [0, {self.terrain.num_levels})")
+        for name in ("num_robots", "batch_size", "duration_s", "velocity"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"EvalConfig: argument '{name}' must be > 0; "
+                                 f"got {getattr(self, name)!r}")
+
+    @property
+    def all_levels(self) -> tuple[int, ...]:
+        sweep = () if self.sweep_terrain is None else (self.sweep_levels or self.levels)
+        return tuple(sorted(set(self.levels) | set(sweep)))
+
+
+# --------------------------------------------------------------------------------------------
+# Policies
+# --------------------------------------------------------------------------------------------
+
+
+class Policy(NamedTuple):
+    """A deterministic policy: ``apply(params, obs) -> (..., 12)`` actions for batched obs.
+
+    Attributes:
+      name: the method's name in tables and plots.
+      apply: pure, jit-able; the same function object for two policies lets them share one
+        compiled rollout.
+      params: its parameters (a pytree; a :class:`~jaxloco.ppo.TrainState` for trained ones).
+    """
+
+    name: str
+    apply: Callable[[Any, Any], jnp.ndarray]
+    params: Any
+
+
+def _constant_apply(action: jnp.ndarray, obs) -> jnp.ndarray:
+    return jnp.broadcast_to(action, (*obs.proprio.shape[:-1], action.shape[-1]))
+
+
+# Leg (hip, thigh, calf) actions; q_target = q_default + 0.25 * action. "fold": thighs 3 rad
+# beyond default, calves folded 1.25 rad, hips spread: the trunk drops onto the ground.
+DUMMY_ACTIONS: dict[str, np.ndarray] = {
+    "zero": np.zeros(12, np.float32),
+    "fold": np.tile(np.asarray([0.0, 12.0, -5.0], np.float32), 4),
+}
+"""Named constant policies: ``"zero"`` stands still (default pose), ``"fold"`` collapses."""
+
+
+def constant_policy(name: str, action: Sequence[float] | None = None) -> Policy:
+    """A policy that always outputs one action (``DUMMY_ACTIONS[name]`` if ``action`` is None).
+
+    Raises:
+      ValueError: an unknown name without an action.
+    """
+    if action is None:
+        if name not in DUMMY_ACTIONS:
+            raise ValueError(f"constant_policy: unknown policy {name!r}; known: "
+                             f"{sorted(DUMMY_ACTIONS)}")
+        action = DUMMY_ACTIONS[name]
+    return Policy(name, _constant_apply, jnp.asarray(action, jnp.float32))
+
+
+@functools.lru_cache(maxsize=16)
+def _ppo_for(network: NetworkConfig, ppo: PPOConfig) -> PPO:
+    """One PPO (hence one ``mode`` function) per architecture, so that checkpoints of the same
+    architecture share a compiled rollout."""
+    return make_ppo(make_actor_critic(network), ppo)
+
+
+def load_policy(run_dir: str | Path, obs_example, step: int | None = None,
+                name: str | None = None) -> Policy:
+    """The deterministic policy (``ppo.mode``) of a training run's checkpoint.
+
+    Args:
+      run_dir: a ``jaxloco.training.train`` run directory (``config.json``, ``checkpoints/``).
+      obs_example: one observation of the evaluation environment (fixes parameter shapes).
+      step: checkpoint step (default the newest).
+      name: method name (default ``<run dir name>`` or ``<name>@<step>`` when ``step`` is given).
+
+    Returns:
+      The :class:`Policy`.
+    """
+    from jaxloco import training
+
+    config = training.load_config(run_dir)
+    ppo = _ppo_for(config.network, config.ppo)
+    state, got = training.restore_train_state(run_dir, ppo, obs_example, step)
+    name = name or (Path(run_dir).name + (f"@{got}" if step is not None else ""))
+    return Policy(name, ppo.mode, state)
+
+
+# --------------------------------------------------------------------------------------------
+# Environment and grid
+# --------------------------------------------------------------------------------------------
+
+
+def eval_env_config(base: EnvConfig, cfg: EvalConfig) -> EnvConfig:
+    """``base`` (a run's environment) set up for evaluation.
+
+    Facing +x (``spawn_yaw_range = 0``), no domain randomization, no observation noise (unless
+    ``cfg.observation_noise``), episodes of ``cfg.duration_s``, the command fixed at
+    ``(cfg.velocity, 0, 0)`` and never resampled within the episode, ``cfg.terrain`` tiles.
+    """
+    command = commands_lib.CommandConfig(
+        lin_vel_x=(cfg.velocity, cfg.velocity), lin_vel_y=(0.0, 0.0), yaw_rate=(0.0, 0.0),
+        mode=base.commands.mode, resampling_time=2.0 * cfg.duration_s, zero_below=0.0,
+    )
+    return dataclasses.replace(
+        base,
+        spawn_yaw_range=0.0,
+        randomization=NO_RANDOMIZATION,
+        noise=base.noise if cfg.observation_noise else None,
+        episode_length_s=cfg.duration_s,
+        commands=command,
+        terrain=cfg.terrain,
+    )
+
+
+def _rows_needed(cfg: EvalConfig, spawn_xy_range: float) -> int:
+    v_max = max((cfg.velocity,) + (cfg.sweep_velocities if cfg.sweep_terrain else ()))
+    reach = cfg.terrain.tile_size / 2 + spawn_xy_range + 1.25 * v_max * cfg.duration_s
+    return max(1, math.ceil(reach / cfg.terrain.tile_size))
+
+
+def build_eval_grid(
+    key: jax.Array,
+    config: terrain_lib.TerrainConfig,
+    columns: Sequence[tuple[str, int]],
+    rows: int,
+) -> terrain_lib.TerrainGrid:
+    """One grid column per ``(terrain, level)``, ``rows`` copies of its tile along +x.
+
+    Tiles are ``build_grid``'s (same key, name and level give the same heights), so a column
+    holds one difficulty level however far a robot walks along +x.
+
+    Args:
+      key: terrain PRNG key.
+      config: tile size, resolution, border, pit depth and ``num_levels`` (for the difficulty).
+      columns: ``(terrain name, level)`` per column, in order.
+      rows: tiles along x (>= 1).
+
+    Returns:
+      A ``TerrainGrid`` with ``tile_origins`` ``(rows, len(columns), 3)``; spawn at row 0.
+      ``type_names`` are ``"<terrain>/<level>"``.
+    """
+    if not columns or rows < 1:
+        raise ValueError(f"build_eval_grid: need columns and rows >= 1; got {len(columns)}, "
+                         f"{rows}")
+    s = config.horizontal_scale
+    b = round(config.border_size / s)
+    blocks, origins = [], []
+    for level in sorted({lv for _, lv in columns}):
+        names = [t for t, lv in columns if lv == level]
+        grid = terrain_lib.build_grid(key, config, types=names, levels=(level,) * rows)
+        blocks.append((names, level, grid))
+    # reorder to the requested column order
+    by_col = {}
+    for names, level, grid in blocks:
+        inner = grid.heights[b: grid.heights.shape[0] - b, b: grid.heights.shape[1] - b]
+        n = terrain_lib.tile_cells(config.tile_size, s)
+        for j, name in enumerate(names):
+            by_col[(name, level)] = (inner[:, j * n:(j + 1) * n], grid.tile_origins[:, j])
+    heights = jnp.concatenate([by_col[c][0] for c in columns], axis=1)
+    for j, c in enumerate(columns):
+        o = by_col[c][1]
+        origins.append(o.at[:, 1].set((j + 0.5) * config.tile_size))
+    return terrain_lib.TerrainGrid(
+        heights=jnp.pad(heights, b, constant_values=0.0),
+        origin_xy=jnp.full((2,), -config.border_size + s / 2, jnp.float32),
+        tile_origins=jnp.stack(origins, axis=1),
+        type_weights=jnp.full((len(columns),), 1.0 / len(columns), jnp.float32),
+        horizontal_scale=float(s),
+        tile_size=float(config.tile_size),
+        border_size=float(config.border_size),
+        type_names=tuple(f"{t}/{lv}" for t, lv in columns),
+        levels=(0,) * rows,
+        num_levels=config.num_levels,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Tasks and the rollout
+# --------------------------------------------------------------------------------------------
+
+
+class Task(NamedTuple):
+    """The robots to simulate, one entry per robot (host numpy arrays ``(N,)``).
+
+    Attributes:
+      column: grid column (index into the evaluation grid's columns).
+      velocity: m/s, forward command.
+      group: index into ``groups``.
+      groups: ``(terrain, level, velocity)`` of each group.
+      columns: ``(terrain, level)`` of each grid column.
+    """
+
+    column: np.ndarray
+    velocity: np.ndarray
+    group: np.ndarray
+    groups: list[tuple[str, int, float]]
+    columns: list[tuple[str, int]]
+
+
+def make_tasks(cfg: EvalConfig) -> Task:
+    """Robots for both protocols; the sweep reuses the terrain protocol's robots where the
+    (terrain, level, velocity) is the same."""
+    groups: list[tuple[str, int, float]] = [
+        (t, lv, float(cfg.velocity)) for t in cfg.terrains for lv in cfg.levels
+    ]
+    if cfg.sweep_terrain is not None:
+        for lv in cfg.sweep_levels or cfg.levels:
+            for v in cfg.sweep_velocities:
+                g = (cfg.sweep_terrain, lv, float(v))
+                if g not in groups:
+                    groups.append(g)
+    columns = sorted({(t, lv) for t, lv, _ in groups}, key=lambda c: (c[1], c[0]))
+    col_index = {c: i for i, c in enumerate(columns)}
+    n = cfg.num_robots
+    column = np.repeat([col_index[(t, lv)] for t, lv, _ in groups], n).astype(np.int32)
+    velocity = np.repeat([v for _, _, v in groups], n).astype(np.float32)
+    group = np.repeat(np.arange(len(groups)), n).astype(np.int32)
+    return Task(column, velocity, group, groups, columns)
+
+
+def set_commands(env: LocomotionEnv, state, velocity: jnp.ndarray):
+    """Give freshly reset robots the command ``(velocity, 0, 0)`` (world frame, facing +x).
+
+    Writes ``W_command`` and the command entries of the first observation (the environment
+    recomputes the observation from ``W_command`` at every step after that).
+
+    Args:
+      env: the evaluation environment (``spawn_yaw_range = 0``, so the yaw is 0).
+      state: batched ``EnvState`` straight from ``reset_at``, leaves ``(N, ...)``.
+      velocity: ``(N,)`` m/s.
+
+    Returns:
+      The state with the new commands.
+    """
+    zeros = jnp.zeros_like(velocity)
+    W_command = jnp.stack([velocity, zeros, zeros], axis=-1)
+    seen = commands_lib.command_observation(W_command, zeros, env.config.commands.mode)
+    seen = seen * jnp.asarray(env.config.obs_scales.command, jnp.float32)
+    proprio = state.obs.proprio.at[:, _PROPRIO_COMMAND].set(seen)
+    return state.replace(W_command=W_command, obs=state.obs._replace(proprio=proprio))
+
+
+class RobotOutcome(NamedTuple):
+    """Per robot, first episode only; each ``(N,)``.
+
+    Attributes:
+      terminated: the episode ended by failure (base contact or tilt) within the duration.
+      base_contact: the base touched the terrain.
+      distance: m, horizontal distance from the start at the episode's end (or the last step).
+      tracking_error_sum: sum of ``EnvMetrics.tracking_error`` over the episode's steps, m/s.
+      power_sum: sum of ``EnvMetrics.power`` over the episode's steps, W.
+      steps: control steps in the episode (within the duration).
+    """
+
+    terminated: jnp.ndarray
+    base_contact: jnp.ndarray
+    distance: jnp.ndarray
+    tracking_error_sum: jnp.ndarray
+    power_sum: jnp.ndarray
+    steps: jnp.ndarray
+
+
+def make_rollout(env, apply: Callable, num_steps: int):
+    """A jitted ``rollout(params, keys (N,), column (N,), velocity (N,)) -> RobotOutcome``.
+
+    Spawns every robot with ``env.reset_at(key, column, 0)`` (row 0 of the evaluation grid),
+    sets its command (:func:`set_commands`), steps ``num_steps`` control steps with
+    ``apply(params, obs)`` and accumulates the first episode's outcome (a robot is masked from
+    the step its episode ends, by termination or time-out).
+
+    Args:
+      env: the evaluation environment, or anything with its ``reset_at`` / ``step`` for one
+        robot, ``config.commands.mode``, ``config.obs_scales.command`` and metrics with
+        ``distance``, ``base_contact``, ``tracking_error`` and ``power``.
+      apply: ``apply(params, obs (N, ...)) -> (N, A)``, pure.
+      num_steps: control steps to simulate (the episode length).
+
+    Returns:
+      The jitted rollout; its inputs are ``keys (N,)`` PRNG keys, ``column (N,)`` int32 grid
+      columns and ``velocity (N,)`` float32 m/s; its output a :class:`RobotOutcome` ``(N,)``.
+    """
+    step = jax.vmap(env.step)
+
+    def rollout(params, keys, column, velocity):
+        state = jax.vmap(env.reset_at)(keys, column, jnp.zeros_like(column))
+        state = set_commands(env, state, velocity)
+        n = column.shape[0]
+        f0, b0 = jnp.zeros(n, jnp.float32), jnp.zeros(n, bool)
+        init = (state, jnp.ones(n, bool),
+                RobotOutcome(b0, b0, f0, f0, f0, jnp.zeros(n, jnp.int32)))
+
+        def body(c, _):
+            state, active, acc = c
+            state = step(state, apply(params, state.obs))
+            m = state.metrics
+            term = state.termination > 0
+            ended = term | (state.truncation > 0)
+            acc = RobotOutcome(
+                terminated=acc.terminated | (active & term),
+                base_contact=acc.base_contact | (active & (m.base_contact > 0)),
+                distance=jnp.where(active, m.distance, acc.distance),
+                tracking_error_sum=acc.tracking_error_sum + jnp.where(active, m.tracking_error,
+                                                                      0.0),
+                power_sum=acc.power_sum + jnp.where(active, m.power, 0.0),
+                steps=acc.steps + active.astype(jnp.int32),
+            )
+            return (state, active & ~ended, acc), None
+
+        (_, _, acc), _ = jax.lax.scan(body, init, None, length=num_steps)
+        return acc
+
+    return jax.jit(rollout)
+
+
+def run_robots(rollout, params, task: Task, batch_size: int, seed: int = 0,
+               progress: bool = False) -> RobotOutcome:
+    """Simulate every robot of ``task`` in chunks of ``batch_size`` (the last one padded).
+
+    Robot ``i`` gets the key ``fold_in(PRNGKey(seed), i)``, whatever the chunking.
+
+    Args:
+      rollout: from :func:`make_rollout`.
+      params: the policy's parameters.
+      task: the robots (:func:`make_tasks`).
+      batch_size: robots per call (one compilation for this size).
+      seed: seed of the robots' keys.
+      progress: show a progress bar over chunks.
+
+    Returns:
+      A :class:`RobotOutcome` of host numpy arrays ``(N,)``.
+    """
+    total = task.column.shape[0]
+    batch = min(batch_size, total)
+    base = jax.random.PRNGKey(seed)
+    chunks = []
+    starts = range(0, total, batch)
+    if progress:
+        from tqdm import tqdm
+
+        starts = tqdm(starts, desc="evaluating", unit="chunk")
+    for start in starts:
+        idx = np.arange(start, start + batch) % total  # pad by wrapping
+        keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(idx))
+        out = rollout(params, keys, jnp.asarray(task.column[idx]), jnp.asarray(task.velocity[idx]))
+        valid = min(batch, total - start)
+        chunks.append(jax.tree.map(lambda x, v=valid: np.asarray(x)[:v], out))
+    return RobotOutcome(*(np.concatenate(parts) for parts in zip(*chunks, strict=True)))
+
+
+def _group_row(protocol, method, group, mask, outcome: RobotOutcome, threshold: float) -> dict:
+    o = jax.tree.map(lambda x: x[mask], outcome)
+    survived = ~o.terminated & ~o.base_contact
+    steps = max(int(o.steps.sum()), 1)
+    terrain, level, velocity = group
+    return {
+        "protocol": protocol, "method": method, "terrain": terrain, "level": int(level),
+        "velocity": float(velocity),
+        "success": float(np.mean(survived & (o.distance > threshold))),
+        "survival": float(np.mean(survived)),
+        "tracking_error": float(o.tracking_error_sum.sum() / steps),
+        "power": float(o.power_sum.sum() / steps),
+        "n": int(mask.sum()),
+    }
+
+
+def summarize(outcome: RobotOutcome, task: Task, cfg: EvalConfig, method: str) -> list[dict]:
+    """Rows of :data:`CSV_COLUMNS` for both protocols.
+
+    ``"terrain"`` rows: every (terrain, level) at ``cfg.velocity``, success threshold
+    ``cfg.success_distance``. ``"velocity"`` rows: the sweep terrain at every sweep level and
+    velocity, threshold ``v * duration / 2``.
+    """
+    rows = []
+    for g, group in enumerate(task.groups):
+        mask = task.group == g
+        terrain, level, v = group
+        if terrain in cfg.terrains and level in cfg.levels and v == cfg.velocity:
+            rows.append(_group_row("terrain", method, group, mask, outcome, cfg.success_distance))
+        sweep_levels = cfg.sweep_levels or cfg.levels
+        if (terrain == cfg.sweep_terrain and level in sweep_levels
+                and v in [float(u) for u in cfg.sweep_velocities]):
+            rows.append(_group_row("velocity", method, group, mask, outcome,
+                                   v * cfg.duration_s / 2))
+    return rows
+
+
+_ENVS: dict[tuple, tuple[LocomotionEnv, Task]] = {}
+
+
+def _eval_env(base: EnvConfig, cfg: EvalConfig) -> tuple[LocomotionEnv, Task]:
+    """The evaluation environment for ``(base, cfg)``, built once per process."""
+    key = (base, cfg)
+    if key not in _ENVS:
+        env_cfg = eval_env_config(base, cfg)
+        task = make_tasks(cfg)
+        grid = build_eval_grid(jax.random.PRNGKey(cfg.terrain_seed), cfg.terrain, task.columns,
+                               _rows_needed(cfg, env_cfg.spawn_xy_range))
+        _ENVS[key] = (LocomotionEnv(env_cfg, grid=grid), task)
+    return _ENVS[key]
+
+
+_ROLLOUTS: dict[tuple, Callable] = {}
+
+
+def _resolve(policy: Policy | Callable[[Any], Policy], env) -> Policy:
+    """A :class:`Policy`, loading it with an observation of ``env`` if it is a loader."""
+    if isinstance(policy, Policy):
+        return policy
+    return policy(jax.jit(env.reset)(jax.random.PRNGKey(0)).obs)
+
+
+def evaluate_policy(policy: Policy | Callable[[Any], Policy], base: EnvConfig, cfg: EvalConfig,
+                    progress: bool = False) -> list[dict]:
+    """Run both protocols for one policy.
+
+    Args:
+      policy: a :class:`Policy`, or a function ``obs_example -> Policy`` (to load a checkpoint
+        whose shapes come from the evaluation environment, e.g.
+        ``lambda obs: load_policy(run, obs)``).
+      base: the environment the policy was trained in (its robot, observation scales, foot map
+        and command mode are kept; see :func:`eval_env_config`).
+      cfg: the evaluation.
+      progress: show a progress bar over chunks.
+
+    Returns:
+      Rows of :data:`CSV_COLUMNS` (see :func:`summarize`).
+    """
+    env, task = _eval_env(base, cfg)
+    policy = _resolve(policy, env)
+    num_steps = env.config.max_episode_steps
+    key = (id(env), policy.apply, num_steps)
+    if key not in _ROLLOUTS:
+        _ROLLOUTS[key] = make_rollout(env, policy.apply, num_steps)
+    outcome = run_robots(_ROLLOUTS[key], policy.params, task, cfg.batch_size, cfg.seed, progress)
+    return summarize(outcome, task, cfg, policy.name)
+
+
+# --------------------------------------------------------------------------------------------
+# Writers
+# --------------------------------------------------------------------------------------------
+
+
+def write_csv(rows: Sequence[dict], path: str | Path) -> None:
+    """Write rows with the :data:`CSV_COLUMNS` header."""
+    with Path(path).open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: r[k] for k in CSV_COLUMNS})
+
+
+def read_csv(path: str | Path) -> list[dict]:
+    """Read rows written by :func:`write_csv` (numbers as numbers)."""
+    with Path(path).open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        r["level"], r["n"] = int(r["level"]), int(r["n"])
+        for k in ("velocity", "success", "survival", "tracking_error", "power"):
+            r[k] = float(r[k])
+    return rows
+
+
+def _methods(rows) -> list[str]:
+    return list(dict.fromkeys(r["method"] for r in rows))
+
+
+def _mean(rows, key) -> float:
+    return float(np.mean([r[key] for r in rows])) if rows else float("nan")
+
+
+def _table(header: list[str], body: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in body]
+    return "\n".join(lines)
+
+
+def markdown_tables(rows: Sequence[dict]) -> str:
+    """The paper's tables as Markdown: overall performance, success per terrain, stones by
+    level, stones by velocity (rows = methods).
+
+    Overall values are means over all (terrain, level) rows of the ``"terrain"`` protocol (the
+    paper's "average success rates of all terrains and all difficulties").
+    """
+    methods = _methods(rows)
+    terr = [r for r in rows if r["protocol"] == "terrain"]
+    sweep = [r for r in rows if r["protocol"] == "velocity"]
+    out = ["## Overall performance", ""]
+    body = []
+    for m in methods:
+        mr = [r for r in terr if r["method"] == m]
+        body.append([m, f"{100 * _mean(mr, 'success'):.1f}", f"{100 * _mean(mr, 'survival'):.1f}",
+                     f"{_mean(mr, 'tracking_error'):.3f}", f"{_mean(mr, 'power'):.1f}"])
+    out.append(_table(["Method", "Success rate [%] ↑", "Survival rate [%] ↑",
+                       "Tracking error [m/s] ↓", "Power [W] ↓"], body))
+    terrains = list(dict.fromkeys(r["terrain"] for r in terr))
+    if terrains:
+        out += ["", "## Success rate per terrain [%] (mean over levels; * out of domain)", ""]
+        header = ["Method"] + [t + ("*" if t in terrain_lib.OOD_TYPES else "") for t in terrains]
+        body = [[m] + [f"{100 * _mean([r for r in terr if r['method'] == m and r['terrain'] == t], 'success'):.1f}"  # noqa: E501
+                       for t in terrains] for m in methods]
+        out.append(_table(header, body))
+    stones = [r for r in terr if r["terrain"] == "stones"]
+    if stones:
+        levels = sorted({r["level"] for r in stones})
+        out += ["", "## Stones: success rate by level [%]", ""]
+        body = [[m] + [f"{100 * _mean([r for r in stones if r['method'] == m and r['level'] == lv], 'success'):.1f}"  # noqa: E501
+                       for lv in levels] for m in methods]
+        out.append(_table(["Method"] + [str(lv) for lv in levels], body))
+    if sweep:
+        vels = sorted({r["velocity"] for r in sweep})
+        out += ["", f"## {sweep[0]['terrain'].capitalize()}: success rate by commanded velocity "
+                "[%] (mean over levels; success = distance > half the commanded)", ""]
+        body = [[m] + [f"{100 * _mean([r for r in sweep if r['method'] == m and r['velocity'] == v], 'success'):.1f}"  # noqa: E501
+                       for v in vels] for m in methods]
+        out.append(_table(["Method"] + [f"{v:g} m/s" for v in vels], body))
+    return "\n".join(out) + "\n"
+
+
+def plot_results(rows: Sequence[dict], path: str | Path) -> None:
+    """The paper's success figure as one PNG: (a) success per terrain (bars per method),
+    (b) stones success by level, (c) stones success by commanded velocity."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    methods = _methods(rows)
+    terr = [r for r in rows if r["protocol"] == "terrain"]
+    sweep = [r for r in rows if r["protocol"] == "velocity"]
+    terrains = list(dict.fromkeys(r["terrain"] for r in terr))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 3.8), layout="constrained",
+                             gridspec_kw={"width_ratios": [2.2, 1, 1]})
+    width = 0.8 / max(len(methods), 1)
+    for i, m in enumerate(methods):
+        vals = [100 * _mean([r for r in terr if r["method"] == m and r["terrain"] == t],
+                            "success") for t in terrains]
+        axes[0].bar(np.arange(len(terrains)) + (i - (len(methods) - 1) / 2) * width, vals,
+                    width, label=m)
+    for j, t in enumerate(terrains):
+        if t in terrain_lib.OOD_TYPES:
+            axes[0].axvspan(j - 0.5, j + 0.5, color="0.9", zorder=0)
+    axes[0].set_xticks(range(len(terrains)), terrains, rotation=45, ha="right")
+    axes[0].set_title("(a) success per terrain (grey: out of domain)")
+    for m in methods:
+        st = sorted((r["level"], r["success"]) for r in terr
+                    if r["method"] == m and r["terrain"] == "stones")
+        if st:
+            axes[1].plot([a for a, _ in st], [100 * b for _, b in st], "o-", label=m)
+        sw = [r for r in sweep if r["method"] == m]
+        vels = sorted({r["velocity"] for r in sw})
+        if vels:
+            axes[2].plot(vels, [100 * _mean([r for r in sw if r["velocity"] == v], "success")
+                                for v in vels], "o-", label=m)
+    axes[1].xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+    axes[1].set_xlabel("stones difficulty level")
+    axes[1].set_title("(b) stones, by level")
+    axes[2].set_xlabel("commanded velocity (m/s)")
+    axes[2].set_title("(c) stones, by velocity")
+    for ax in axes:
+        ax.set_ylabel("success rate (%)")
+        ax.set_ylim(0, 100)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------------------------
+# Video (optional)
+# --------------------------------------------------------------------------------------------
+
+
+def render_gif(
+    policy: Policy | Callable[[Any], Policy],
+    base: EnvConfig,
+    terrain_name: str,
+    level: int,
+    path: str | Path,
+    duration_s: float = 5.0,
+    velocity: float = 1.0,
+    seed: int = 0,
+    terrain_seed: int = 1,
+    size: tuple[int, int] = (320, 240),
+) -> str | None:
+    """Render one robot's rollout on one (terrain, level) tile to a GIF with ``mujoco.Renderer``.
+
+    Needs an OpenGL context (``MUJOCO_GL=egl`` on a GPU machine, ``osmesa`` on a CPU).
+
+    Args:
+      policy: a :class:`Policy` or a loader ``obs_example -> Policy`` (as
+        :func:`evaluate_policy`).
+      base: the run's environment config.
+      terrain_name, level: the tile.
+      path: the GIF to write.
+      duration_s, velocity: the walk.
+      seed, terrain_seed: robot and tile seeds.
+      size: ``(width, height)`` pixels.
+
+    Returns:
+      ``None`` on success, else why nothing was written (no GL context, ...).
+    """
+    import mujoco
+
+    cfg = EvalConfig(terrains=(terrain_name,), levels=(level,), num_robots=1,
+                     duration_s=duration_s, velocity=velocity, sweep_terrain=None, batch_size=1,
+                     seed=seed, terrain_seed=terrain_seed)
+    env, _ = _eval_env(base, cfg)
+    policy = _resolve(policy, env)
+    step = jax.jit(env.step)
+    state = jax.jit(env.reset_at)(jax.random.PRNGKey(seed), jnp.int32(0), jnp.int32(0))
+    act = jax.jit(lambda p, o: policy.apply(p, o))
+    try:
+        renderer = mujoco.Renderer(env.mj_model, height=size[1], width=size[0])
+    except Exception as e:  # noqa: BLE001 - any GL failure means: no video here
+        return f"no video: cannot create an OpenGL context ({type(e).__name__}: {e}); " \
+               "set MUJOCO_GL=egl (GPU) or MUJOCO_GL=osmesa (CPU)"
+    data = mujoco.MjData(env.mj_model)
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+    camera.trackbodyid = int(env.index.trunk_body)
+    camera.distance, camera.elevation, camera.azimuth = 2.0, -20.0, 120.0
+    frames = []
+    every = max(1, round(0.04 / env.config.dt))  # 25 frames per second
+    for t in range(env.config.max_episode_steps):
+        state = step(state, act(policy.params, state.obs))
+        if t % every:
+            continue
+        data.qpos[:] = np.asarray(state.data.qpos)
+        mujoco.mj_forward(env.mj_model, data)
+        renderer.update_scene(data, camera)
+        frames.append(renderer.render().copy())
+        if float(state.termination) > 0 or float(state.truncation) > 0:
+            break
+    renderer.close()
+    from PIL import Image
+
+    images = [Image.fromarray(f) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:],
+                   duration=round(1000 * every * env.config.dt), loop=0)
+    return None

@@ -1,0 +1,184 @@
+"""Tests of jaxloco.evaluation: the protocol on the real environment (few robots, 2 s), the
+first-episode mask, the evaluation grid, and the CSV / Markdown / plot writers."""
+
+from __future__ import annotations
+
+import csv
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxloco import evaluation as ev
+from jaxloco import terrain
+from jaxloco.env import EnvConfig
+
+SMALL = ev.EvalConfig(terrains=("smooth",), levels=(0,), num_robots=4, duration_s=2.0,
+                      sweep_terrain=None, batch_size=8)
+
+
+@pytest.fixture(scope="module")
+def dummy_rows():
+    """The standing and the folding policy on smooth level 0 (one env, one compiled rollout)."""
+    base = EnvConfig()
+    return {name: ev.evaluate_policy(ev.constant_policy(name), base, SMALL)
+            for name in ("zero", "fold")}
+
+
+def test_standing_still_survives_without_success(dummy_rows):
+    (row,) = dummy_rows["zero"]
+    assert row["protocol"] == "terrain" and row["terrain"] == "smooth" and row["n"] == 4
+    assert row["success"] == 0.0  # it never gets 4 m away
+    assert row["survival"] >= 0.75
+    assert np.isfinite(row["power"]) and row["tracking_error"] > 0.5  # commanded 1 m/s, ~0 done
+
+
+def test_folding_the_legs_falls(dummy_rows):
+    (row,) = dummy_rows["fold"]
+    assert row["survival"] == 0.0 and row["success"] == 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# The first-episode mask, on a tiny environment with the same interface
+# --------------------------------------------------------------------------------------------
+
+
+def _toy_env(fail_at: int):
+    """Walks at its action's speed along x; terminates at step ``fail_at`` (then auto-resets)."""
+    from typing import NamedTuple
+
+    from flax import struct
+
+    from jaxloco.commands import CommandConfig
+    from jaxloco.env import ObsScales
+    from jaxloco.observation import Observation
+
+    class M(NamedTuple):
+        distance: jnp.ndarray
+        base_contact: jnp.ndarray
+        tracking_error: jnp.ndarray
+        power: jnp.ndarray
+
+    @struct.dataclass
+    class S:
+        x: jnp.ndarray
+        t: jnp.ndarray
+        obs: Observation
+        W_command: jnp.ndarray
+        termination: jnp.ndarray
+        truncation: jnp.ndarray
+        metrics: M
+
+    class Cfg(NamedTuple):
+        commands: CommandConfig = CommandConfig()
+        obs_scales: ObsScales = ObsScales()
+
+    class Env:
+        config = Cfg()
+
+        def reset_at(self, key, column, row):
+            z = jnp.float32(0.0)
+            obs = Observation(jnp.zeros(48), jnp.zeros(0), jnp.zeros(0), jnp.zeros(1))
+            return S(z, jnp.int32(0), obs, jnp.zeros(3), z, z, M(z, z, z, z))
+
+        def step(self, s, action):
+            x = s.x + action[0]
+            t = s.t + 1
+            term = t == fail_at
+            m = M(jnp.abs(x), term.astype(jnp.float32), jnp.float32(1.0), jnp.float32(2.0))
+            x = jnp.where(term, 0.0, x)
+            return S(x, jnp.where(term, 0, t), s.obs, s.W_command, term.astype(jnp.float32),
+                     jnp.float32(0.0), m)
+
+    return Env()
+
+
+def test_only_the_first_episode_counts():
+    rollout = ev.make_rollout(_toy_env(fail_at=3), ev._constant_apply, num_steps=10)
+    out = rollout(jnp.ones(1), jax.random.split(jax.random.PRNGKey(0), 2),
+                  jnp.zeros(2, jnp.int32), jnp.ones(2))
+    assert out.terminated.tolist() == [True, True]
+    assert out.steps.tolist() == [3, 3]  # steps after the reset are masked
+    np.testing.assert_allclose(out.distance, 3.0)  # the distance at the failing step
+    np.testing.assert_allclose(out.tracking_error_sum, 3.0)
+    np.testing.assert_allclose(out.power_sum, 6.0)
+
+
+def test_a_robot_that_never_fails_is_followed_to_the_end():
+    rollout = ev.make_rollout(_toy_env(fail_at=100), ev._constant_apply, num_steps=10)
+    out = rollout(jnp.full(1, 0.5), jax.random.split(jax.random.PRNGKey(0), 1),
+                  jnp.zeros(1, jnp.int32), jnp.ones(1))
+    assert not out.terminated[0] and int(out.steps[0]) == 10
+    np.testing.assert_allclose(out.distance, 5.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Tasks and grid
+# --------------------------------------------------------------------------------------------
+
+
+def test_tasks_share_the_sweep_groups_of_the_terrain_protocol():
+    cfg = ev.EvalConfig(terrains=("smooth", "stones"), levels=(0, 9), num_robots=3,
+                        sweep_velocities=(0.5, 1.0))
+    task = ev.make_tasks(cfg)
+    # 4 terrain groups + stones x 2 levels x 0.5 m/s (the 1.0 m/s ones are shared)
+    assert len(task.groups) == 6 and task.column.shape == (18,)
+    assert set(task.columns) == {("smooth", 0), ("smooth", 9), ("stones", 0), ("stones", 9)}
+
+
+def test_eval_grid_columns_hold_one_level_along_x():
+    cfg = terrain.TEST
+    cols = [("stones", 2), ("smooth", 0)]
+    grid = ev.build_eval_grid(jax.random.PRNGKey(0), cfg, cols, rows=2)
+    assert grid.tile_origins.shape == (2, 2, 3)
+    ref = terrain.build_grid(jax.random.PRNGKey(0), cfg, types=("stones",), levels=(2,))
+    np.testing.assert_array_equal(terrain.tile_heights(grid, 0, 0),
+                                  terrain.tile_heights(ref, 0, 0))
+    np.testing.assert_array_equal(terrain.tile_heights(grid, 1, 0),
+                                  terrain.tile_heights(ref, 0, 0))
+    np.testing.assert_allclose(grid.tile_origins[0, 1, :2], [2.0, 6.0])
+
+
+# --------------------------------------------------------------------------------------------
+# Writers
+# --------------------------------------------------------------------------------------------
+
+
+def _rows():
+    rows = []
+    for m, s in (("Ours", 0.8), ("MLP", 0.5)):
+        for t in ("smooth", "stones", "pallets"):
+            for lv in (0, 9):
+                rows.append(dict(protocol="terrain", method=m, terrain=t, level=lv, velocity=1.0,
+                                 success=s, survival=s + 0.1, tracking_error=0.2, power=60.0,
+                                 n=10))
+        for v in (0.5, 1.0):
+            rows.append(dict(protocol="velocity", method=m, terrain="stones", level=0,
+                             velocity=v, success=s, survival=s, tracking_error=0.2, power=60.0,
+                             n=10))
+    return rows
+
+
+def test_csv_has_the_expected_columns_and_round_trips(tmp_path):
+    ev.write_csv(_rows(), tmp_path / "r.csv")
+    with (tmp_path / "r.csv").open() as f:
+        header = next(csv.reader(f))
+    assert tuple(header) == ev.CSV_COLUMNS
+    assert {"terrain", "level", "velocity", "success", "survival", "tracking_error", "power",
+            "n"} <= set(header)
+    assert ev.read_csv(tmp_path / "r.csv") == _rows()
+
+
+def test_markdown_tables_have_the_papers_columns():
+    md = ev.markdown_tables(_rows())
+    assert ("| Method | Success rate [%] ↑ | Survival rate [%] ↑ | Tracking error [m/s] ↓ | "
+            "Power [W] ↓ |") in md
+    assert "| Ours | 80.0 | 90.0 | 0.200 | 60.0 |" in md
+    assert "pallets*" in md  # out-of-domain marked
+    assert "Stones: success rate by level" in md and "0.5 m/s" in md
+
+
+def test_plot_writes_a_png(tmp_path):
+    ev.plot_results(_rows(), tmp_path / "success.png")
+    assert (tmp_path / "success.png").read_bytes()[:4] == b"\x89PNG"

@@ -1,0 +1,359 @@
+"""Tests of jaxloco.training: the jitted iteration, data parallelism, checkpoints, the NaN guard,
+config overrides, and one smoke run on the real MJX environment.
+
+Most tests use :class:`ToyEnv`, a pure-JAX environment with LocomotionEnv's interface (``reset``
+and ``step`` for one robot, auto-reset, a state with ``obs`` / ``reward`` / ``termination`` /
+``truncation`` / ``metrics``), so the loop logic is checked without MuJoCo's compile cost.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import struct
+
+from jaxloco import training
+from jaxloco.networks import NetworkConfig
+from jaxloco.observation import Observation
+from jaxloco.ppo import PPOConfig
+
+# --------------------------------------------------------------------------------------------
+# A tiny environment with LocomotionEnv's interface
+# --------------------------------------------------------------------------------------------
+
+
+class ToyTerms(NamedTuple):
+    tracking: jnp.ndarray
+    effort: jnp.ndarray
+
+
+class ToyMetrics(NamedTuple):
+    reward_terms: ToyTerms
+    terrain_level: jnp.ndarray
+    episode_done: jnp.ndarray
+    tracking_error: jnp.ndarray
+    power: jnp.ndarray
+
+
+@struct.dataclass
+class ToyState:
+    x: jnp.ndarray
+    v: jnp.ndarray
+    target: jnp.ndarray
+    t: jnp.ndarray
+    total_steps: jnp.ndarray
+    key: jax.Array
+    obs: Observation
+    reward: jnp.ndarray
+    termination: jnp.ndarray
+    truncation: jnp.ndarray
+    metrics: ToyMetrics
+
+
+@dataclasses.dataclass(frozen=True)
+class ToyEnv:
+    """A point mass on a line that should move at a target velocity (one robot; vmap it).
+
+    Action ``(A,)``: its mean is the acceleration, m/s^2. Reward ``exp(-(v - target)^2) - 0.01
+    mean(a^2)``. Terminates when ``|v| > 3``, truncates after ``episode_steps``. With
+    ``nan_after`` set, the reward is NaN from that many steps (since the first reset) on.
+    """
+
+    action_dim: int = 4
+    episode_steps: int = 8
+    dt: float = 0.1
+    nan_after: int | None = None
+
+    def _obs(self, x, v, target):
+        proprio = jnp.stack([x, v, target, v - target])
+        return Observation(proprio, jnp.zeros((0,)), jnp.zeros((0,)), target[None])
+
+    def _zero_metrics(self):
+        z = jnp.float32(0.0)
+        return ToyMetrics(ToyTerms(z, z), z, z, z, z)
+
+    def _fresh(self, key, total_steps):
+        k_target, k_next = jax.random.split(key)
+        target = jax.random.uniform(k_target, (), minval=-1.0, maxval=1.0)
+        zero = jnp.float32(0.0)
+        return ToyState(zero, zero, target, jnp.int32(0), total_steps, k_next,
+                        self._obs(zero, zero, target), zero, zero, zero, self._zero_metrics())
+
+    def reset(self, key):
+        return self._fresh(key, jnp.int32(0))
+
+    def step(self, s: ToyState, action):
+        acc = jnp.clip(jnp.mean(action), -5.0, 5.0)
+        v = s.v + self.dt * acc
+        x = s.x + self.dt * v
+        tracking = jnp.exp(-jnp.square(v - s.target))
+        effort = -0.01 * jnp.mean(jnp.square(action))
+        reward = tracking + effort
+        total = s.total_steps + 1
+        if self.nan_after is not None:
+            reward = jnp.where(total >= self.nan_after, jnp.nan, reward)
+        t = s.t + 1
+        termination = jnp.abs(v) > 3.0
+        truncation = (t >= self.episode_steps) & ~termination
+        done = termination | truncation
+        key, k_reset = jax.random.split(s.key)
+        fresh = self._fresh(k_reset, total)
+        pick = lambda a, b: jnp.where(done, a, b)
+        x, v = pick(fresh.x, x), pick(fresh.v, v)
+        target = pick(fresh.target, s.target)
+        metrics = ToyMetrics(ToyTerms(tracking, effort), jnp.float32(0.0),
+                             done.astype(jnp.float32), jnp.abs(v - s.target), jnp.abs(acc * v))
+        return ToyState(x, v, target, pick(0, t), total, pick(fresh.key, key),
+                        self._obs(x, v, target), reward, termination.astype(jnp.float32),
+                        truncation.astype(jnp.float32), metrics)
+
+
+def toy_config(**kw) -> training.TrainConfig:
+    base = dict(
+        num_envs=8,
+        rollout_steps=8,
+        iterations=4,
+        seed=0,
+        network=NetworkConfig(encoder="proprio", action_dim=4, policy_hidden=(16,),
+                              critic_hidden=(16,)),
+        ppo=PPOConfig(num_epochs=2, num_minibatches=2, learning_rate=3e-3),
+        checkpoint_every=2,
+    )
+    base.update(kw)
+    return training.TrainConfig(**base)
+
+
+def _params_close(a, b, atol=1e-5):
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=atol, rtol=1e-5)
+
+
+# --------------------------------------------------------------------------------------------
+# The iteration
+# --------------------------------------------------------------------------------------------
+
+
+def test_iteration_metrics_and_no_recompile():
+    env, cfg = ToyEnv(), toy_config()
+    ppo = training.make_stage_ppo(cfg)
+    carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0))
+    iteration = training.make_train_iteration(env, ppo, cfg)
+    carry, m = iteration(carry, jax.random.PRNGKey(1))
+    carry, m = iteration(carry, jax.random.PRNGKey(2))
+    assert iteration._cache_size() == 1  # the second call did not recompile
+    for name in ("ppo/total_loss", "ppo/kl", "reward/total", "reward/tracking", "reward/effort",
+                 "env/terrain_level", "env/tracking_error", "env/power", "episode/return",
+                 "episode/count", "episode/done_fraction", "nonfinite"):
+        assert name in m, name
+    # 8 robots x 16 steps with 8-step episodes (none terminates at these speeds): 16 episodes.
+    assert float(m["episode/count"]) == 8.0
+    assert float(m["episode/done_fraction"]) == pytest.approx(1 / 8)
+    assert float(m["episode/length"]) == pytest.approx(8.0)
+    assert not bool(m["nonfinite"])
+    assert int(carry.train_state.step) == 2
+    assert carry.episode_return.shape == (8,)
+
+
+def test_episode_return_is_the_sum_of_the_episode_rewards():
+    # One robot, episodes of 8 steps, rollouts of 8 steps starting at a reset: every iteration
+    # completes exactly one episode, whose return is the sum of the rollout's 8 rewards.
+    env = ToyEnv()
+    cfg = toy_config(num_envs=2, rollout_steps=8)
+    ppo = training.make_stage_ppo(cfg)
+    carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0))
+    _, m = training.make_train_iteration(env, ppo, cfg)(carry, jax.random.PRNGKey(1))
+    assert float(m["episode/count"]) == 2.0
+    assert float(m["episode/return"]) == pytest.approx(float(m["reward/total"]) * 8, rel=1e-5)
+
+
+def test_toy_training_improves_reward(tmp_path):
+    cfg = toy_config(num_envs=64, rollout_steps=16, iterations=30, checkpoint_every=30)
+    result = training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
+    first = np.mean([h["reward/total"] for h in result.history[:3]])
+    last = np.mean([h["reward/total"] for h in result.history[-3:]])
+    assert last > first + 0.05, (first, last)
+    assert result.stopped is None and result.iterations == 30
+    for name in ("config.json", "metrics.jsonl", "learning_curve.png", "tb"):
+        assert (tmp_path / "run" / name).exists(), name
+    lines = (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
+    assert len(lines) == 30 and json.loads(lines[-1])["iteration"] == 29
+    assert result.compile_s > 0 and result.steps_per_s > 0
+
+
+# --------------------------------------------------------------------------------------------
+# Data parallelism: 2 forced host devices give the single-device update
+# --------------------------------------------------------------------------------------------
+
+
+def _two_device_main() -> None:
+    """Run in a subprocess with 2 host devices; prints the largest parameter difference."""
+    assert jax.device_count() == 2, jax.devices()
+    env, cfg = ToyEnv(), toy_config(num_envs=8)
+    ppo = training.make_stage_ppo(cfg)
+    results = []
+    for devices in (jax.devices()[:1], jax.devices()):
+        mesh = training.make_mesh(devices)
+        carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0), mesh)
+        iteration = training.make_train_iteration(env, ppo, cfg, mesh)
+        for i in range(3):
+            carry, _ = iteration(carry, jax.random.PRNGKey(10 + i))
+        shards = {d.id for d in carry.env_state.x.sharding.device_set}
+        assert len(shards) == len(devices)
+        results.append(jax.device_get(carry.train_state.params))
+    diff = max(float(np.max(np.abs(a - b)))
+               for a, b in zip(jax.tree.leaves(results[0]), jax.tree.leaves(results[1]),
+                               strict=True))
+    print(f"MAXDIFF {diff:.3e}")
+
+
+def test_two_devices_give_the_single_device_update():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
+    tests_dir = str(Path(__file__).parent)
+    code = f"import sys; sys.path.insert(0, {tests_dir!r}); import test_training as t; " \
+           "t._two_device_main()"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    diff = float(out.stdout.split("MAXDIFF")[1])
+    assert diff < 1e-5, diff
+
+
+# --------------------------------------------------------------------------------------------
+# Checkpoints and the NaN guard
+# --------------------------------------------------------------------------------------------
+
+
+def test_resume_gives_the_same_next_iteration(tmp_path):
+    cfg = toy_config(iterations=4, checkpoint_every=2)
+    full = training.train(cfg, tmp_path / "full", progress=False, env=ToyEnv())
+    part = training.train(dataclasses.replace(cfg, iterations=2), tmp_path / "part",
+                          progress=False, env=ToyEnv())
+    assert part.last_checkpoint == 2
+    resumed = training.train(cfg, tmp_path / "part", resume=True, progress=False, env=ToyEnv())
+    assert resumed.iterations == 4 and len(resumed.history) == 2
+    _params_close(full.carry.train_state.params, resumed.carry.train_state.params, atol=1e-6)
+    _params_close(full.carry.env_state.x, resumed.carry.env_state.x, atol=1e-6)
+    assert full.history[-1]["reward/total"] == pytest.approx(resumed.history[-1]["reward/total"])
+    lines = (tmp_path / "part" / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(ln)["iteration"] for ln in lines] == [0, 1, 2, 3]
+
+
+def test_fresh_run_refuses_a_directory_with_checkpoints(tmp_path):
+    cfg = toy_config(iterations=2, checkpoint_every=2)
+    training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
+    with pytest.raises(ValueError, match="resume"):
+        training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
+
+
+def test_nan_guard_stops_and_keeps_the_last_good_checkpoint(tmp_path):
+    # Rollouts of 8 steps; the reward turns NaN at step 20, i.e. in iteration 2 (steps 17..24).
+    cfg = toy_config(iterations=6, checkpoint_every=5)
+    result = training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv(nan_after=20))
+    assert result.stopped is not None and "NaN guard" in result.stopped
+    assert result.iterations == 2 and len(result.history) == 2
+    assert result.last_checkpoint == 2
+    manager = training.checkpoint_manager(tmp_path / "run", read_only=True)
+    assert manager.latest_step() == 2
+    # the kept state is finite and resuming from it gives finite parameters
+    assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(result.carry.train_state.params))
+    obs = ToyEnv().reset(jax.random.PRNGKey(0)).obs
+    state, step = training.restore_train_state(tmp_path / "run", training.make_stage_ppo(cfg), obs)
+    assert step == 2 and int(state.step) == 2
+    _params_close(state.params, result.carry.train_state.params, atol=0)
+
+
+def test_stage_two_switches_the_entropy_coefficient(tmp_path):
+    cfg = toy_config(iterations=3, stage2_iteration=2, checkpoint_every=3)
+    result = training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
+    assert [h["stage"] for h in result.history] == [1, 1, 2]
+    assert training.make_stage_ppo(cfg, 2).config.entropy_coef == cfg.stage2_entropy_coef
+
+
+# --------------------------------------------------------------------------------------------
+# Config overrides and JSON
+# --------------------------------------------------------------------------------------------
+
+
+def test_overrides_set_nested_fields_with_their_types():
+    cfg = training.apply_overrides(
+        training.PRESETS["paper"],
+        ["num_envs=256", "env.stability=com", "network.policy_hidden=[128, 64]",
+         "ppo.learning_rate=1e-3", "env.terrain=TEST", "env.noise=None",
+         "env.commands.mode=local", "env.randomization=NO_RANDOMIZATION", "ppo.num_epochs=4.0",
+         "network.critic_privileged=false"],
+    )
+    assert cfg.num_envs == 256 and cfg.env.stability == "com"
+    assert cfg.network.policy_hidden == (128, 64)
+    assert cfg.ppo.learning_rate == 1e-3 and isinstance(cfg.ppo.num_epochs, int)
+    assert cfg.env.terrain.tile_size == 4.0 and cfg.env.noise is None
+    assert cfg.env.commands.mode == "local" and cfg.network.critic_privileged is False
+    assert cfg.env.randomization.friction is None
+
+
+@pytest.mark.parametrize(
+    "override, match",
+    [
+        ("num_env=3", "unknown field 'num_env'"),
+        ("env.stabilty=com", "unknown field 'stabilty' of EnvConfig"),
+        ("network.foo.bar=1", "unknown field 'foo'"),
+        ("num_envs=abc", "'num_envs'"),
+        ("num_envs", "dotted.name=value"),
+        ("env.stability=zmp", "stability"),
+        ("env.terrain=NOPE", "not a preset of TerrainConfig"),
+        ("num_envs.x=1", "not a config section"),
+    ],
+)
+def test_overrides_reject_bad_fields_naming_them(override, match):
+    with pytest.raises(ValueError, match=match):
+        training.apply_overrides(training.PRESETS["cpu"], [override])
+
+
+@pytest.mark.parametrize("name", sorted(training.PRESETS))
+def test_config_json_round_trip(name, tmp_path):
+    cfg = training.PRESETS[name]
+    training.save_config(cfg, tmp_path / "config.json")
+    assert training.load_config(tmp_path) == cfg
+
+
+def test_config_from_dict_rejects_unknown_fields():
+    data = training.config_to_dict(training.PRESETS["cpu"])
+    data["env"]["wobble"] = 1
+    with pytest.raises(ValueError, match="wobble"):
+        training.config_from_dict(data)
+
+
+# --------------------------------------------------------------------------------------------
+# One smoke run with the real MJX environment
+# --------------------------------------------------------------------------------------------
+
+
+def test_smoke_real_env_one_iteration(tmp_path):
+    """The real LocomotionEnv (feet and legs colliding, full domain randomization, the tiny
+    TEST grid) with a narrow footmap_attention network: one iteration, a checkpoint."""
+    from jaxloco import randomization, terrain
+    from jaxloco.env import EnvConfig
+
+    cfg = training.TrainConfig(
+        num_envs=4, rollout_steps=2, iterations=1, checkpoint_every=1,
+        env=EnvConfig(terrain=terrain.TEST, randomization=randomization.RandomizationConfig()),
+        network=NetworkConfig(d_model=16, cnn_channels=4, num_heads=2, policy_hidden=(32,),
+                              critic_hidden=(32,)),
+        ppo=PPOConfig(num_epochs=1, num_minibatches=2),
+    )
+    result = training.train(cfg, tmp_path / "run", progress=False)
+    assert result.stopped is None and result.iterations == 1
+    h = result.history[0]
+    assert np.isfinite(h["ppo/total_loss"]) and np.isfinite(h["reward/total"])
+    assert "reward/stability" in h and "env/terrain_level" in h and "env/power" in h
+    assert training.checkpoint_manager(tmp_path / "run", read_only=True).latest_step() == 1

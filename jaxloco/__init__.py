@@ -4,4 +4,26 @@ The primitive modules (``frames``, ``stability``, ``commands``, ``kinematics``, 
 ``terrain``) need only jax; import them directly, e.g. ``from jaxloco.stability import cop_margin``.
 """
 
+__all__ = [
+    "commands",
+    "curriculum",
+    "env",
+    "evaluation",
+    "footmap",
+    "frames",
+    "kinematics",
+    "networks",
+    "normalization",
+    "observation",
+    "ppo",
+    "randomization",
+    "rewards",
+    "robot",
+    "stability",
+    "terrain",
+    "training",
+]
+"""The public submodules. None is imported here (the package import stays light); import the
+ones you need, e.g. ``import jaxloco.training``."""
+
 __version__ = "0.1.0"

@@ -63,7 +63,9 @@ __all__ = [
 ]
 
 STABILITY_CRITERIA = ("cop", "com", "cp", "none")
+"""Accepted values of ``EnvConfig.stability``, the stability reward criterion (``"none"``: off)."""
 NUM_PRIVILEGED = 12
+"""Length of ``Observation.privileged``: the critic-only inputs listed in the module docstring."""
 
 
 @dataclasses.dataclass(frozen=True)

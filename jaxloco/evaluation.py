@@ -142,6 +142,8 @@ class EvalConfig:
 
     @property
     def all_levels(self) -> tuple[int, ...]:
+        """Sorted union of ``levels`` and the sweep's levels (``sweep_levels or levels``, if any
+        sweep): every level an evaluation tile is built for."""
         sweep = () if self.sweep_terrain is None else (self.sweep_levels or self.levels)
         return tuple(sorted(set(self.levels) | set(sweep)))
 
@@ -181,6 +183,13 @@ DUMMY_ACTIONS: dict[str, np.ndarray] = {
 
 def constant_policy(name: str, action: Sequence[float] | None = None) -> Policy:
     """A policy that always outputs one action (``DUMMY_ACTIONS[name]`` if ``action`` is None).
+
+    Args:
+      name: the method's name; a key of :data:`DUMMY_ACTIONS` when ``action`` is None.
+      action: ``(12,)`` the action to output (``q_target = q_default + 0.25 * action``, rad).
+
+    Returns:
+      A :class:`Policy` whose ``apply`` broadcasts the action over the observation's batch axes.
 
     Raises:
       ValueError: an unknown name without an action.
@@ -233,6 +242,13 @@ def eval_env_config(base: EnvConfig, cfg: EvalConfig) -> EnvConfig:
     Facing +x (``spawn_yaw_range = 0``), no domain randomization, no observation noise (unless
     ``cfg.observation_noise``), episodes of ``cfg.duration_s``, the command fixed at
     ``(cfg.velocity, 0, 0)`` and never resampled within the episode, ``cfg.terrain`` tiles.
+
+    Args:
+      base: the environment the policy was trained in.
+      cfg: the evaluation.
+
+    Returns:
+      A copy of ``base`` with the fields above replaced.
     """
     command = commands_lib.CommandConfig(
         lin_vel_x=(cfg.velocity, cfg.velocity), lin_vel_y=(0.0, 0.0), yaw_rate=(0.0, 0.0),
@@ -336,7 +352,15 @@ class Task(NamedTuple):
 
 def make_tasks(cfg: EvalConfig) -> Task:
     """Robots for both protocols; the sweep reuses the terrain protocol's robots where the
-    (terrain, level, velocity) is the same."""
+    (terrain, level, velocity) is the same.
+
+    Args:
+      cfg: the evaluation (terrains, levels, sweep, ``num_robots`` per group).
+
+    Returns:
+      A :class:`Task`: ``cfg.num_robots`` robots per group, groups in order; grid columns are
+      the distinct ``(terrain, level)`` pairs sorted by level, then terrain.
+    """
     groups: list[tuple[str, int, float]] = [
         (t, lv, float(cfg.velocity)) for t in cfg.terrains for lv in cfg.levels
     ]
@@ -506,6 +530,16 @@ def summarize(outcome: RobotOutcome, task: Task, cfg: EvalConfig, method: str) -
     ``"terrain"`` rows: every (terrain, level) at ``cfg.velocity``, success threshold
     ``cfg.success_distance``. ``"velocity"`` rows: the sweep terrain at every sweep level and
     velocity, threshold ``v * duration / 2``.
+
+    Args:
+      outcome: per-robot results from :func:`run_robots`, each ``(N,)``.
+      task: the robots' :class:`Task` (groups and each robot's group).
+      cfg: the evaluation (which groups belong to which protocol, thresholds).
+      method: the method name written to each row.
+
+    Returns:
+      One dict per (protocol, group), keys :data:`CSV_COLUMNS`; tracking error (m/s) and power
+      (W) are means over all robot steps of the group.
     """
     rows = []
     for g, group in enumerate(task.groups):
@@ -578,7 +612,12 @@ def evaluate_policy(policy: Policy | Callable[[Any], Policy], base: EnvConfig, c
 
 
 def write_csv(rows: Sequence[dict], path: str | Path) -> None:
-    """Write rows with the :data:`CSV_COLUMNS` header."""
+    """Write rows with the :data:`CSV_COLUMNS` header.
+
+    Args:
+      rows: dicts with (at least) the :data:`CSV_COLUMNS` keys, e.g. from :func:`summarize`.
+      path: the CSV file to write (overwritten).
+    """
     with Path(path).open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
         writer.writeheader()
@@ -587,7 +626,14 @@ def write_csv(rows: Sequence[dict], path: str | Path) -> None:
 
 
 def read_csv(path: str | Path) -> list[dict]:
-    """Read rows written by :func:`write_csv` (numbers as numbers)."""
+    """Read rows written by :func:`write_csv` (numbers as numbers).
+
+    Args:
+      path: the CSV file.
+
+    Returns:
+      One dict per row, keys :data:`CSV_COLUMNS`; ``level`` and ``n`` int, metrics float.
+    """
     with Path(path).open(newline="") as f:
         rows = list(csv.DictReader(f))
     for r in rows:
@@ -617,6 +663,13 @@ def markdown_tables(rows: Sequence[dict]) -> str:
 
     Overall values are means over all (terrain, level) rows of the ``"terrain"`` protocol (the
     paper's "average success rates of all terrains and all difficulties").
+
+    Args:
+      rows: result rows (:data:`CSV_COLUMNS`), any number of methods.
+
+    Returns:
+      The Markdown text (success and survival in %, tracking error m/s, power W); sections
+      without data are left out.
     """
     methods = _methods(rows)
     terr = [r for r in rows if r["protocol"] == "terrain"]
@@ -655,19 +708,24 @@ def markdown_tables(rows: Sequence[dict]) -> str:
 
 def plot_results(rows: Sequence[dict], path: str | Path) -> None:
     """The paper's success figure as one PNG: (a) success per terrain (bars per method),
-    (b) stones success by level, (c) stones success by commanded velocity."""
-    import matplotlib
+    (b) stones success by level, (c) stones success by commanded velocity.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Builds a ``matplotlib.figure.Figure`` directly, so the caller's pyplot backend and state
+    are left alone.
+
+    Args:
+      rows: result rows (:data:`CSV_COLUMNS`), any number of methods.
+      path: the image file to write.
+    """
     import matplotlib.ticker
+    from matplotlib.figure import Figure
 
     methods = _methods(rows)
     terr = [r for r in rows if r["protocol"] == "terrain"]
     sweep = [r for r in rows if r["protocol"] == "velocity"]
     terrains = list(dict.fromkeys(r["terrain"] for r in terr))
-    fig, axes = plt.subplots(1, 3, figsize=(15, 3.8), layout="constrained",
-                             gridspec_kw={"width_ratios": [2.2, 1, 1]})
+    fig = Figure(figsize=(15, 3.8), layout="constrained")
+    axes = fig.subplots(1, 3, gridspec_kw={"width_ratios": [2.2, 1, 1]})
     width = 0.8 / max(len(methods), 1)
     for i, m in enumerate(methods):
         vals = [100 * _mean([r for r in terr if r["method"] == m and r["terrain"] == t],
@@ -700,7 +758,6 @@ def plot_results(rows: Sequence[dict], path: str | Path) -> None:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 # --------------------------------------------------------------------------------------------
@@ -757,6 +814,11 @@ def render_gif(
     camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
     camera.trackbodyid = int(env.index.trunk_body)
     camera.distance, camera.elevation, camera.azimuth = 2.0, -20.0, 120.0
+    # The robot's geoms are class "collision", group 3, which MuJoCo hides by default; show
+    # groups 0-3 (the terrain is group 0).
+    option = mujoco.MjvOption()
+    for g in range(4):
+        option.geomgroup[g] = 1
     frames = []
     every = max(1, round(0.04 / env.config.dt))  # 25 frames per second
     for t in range(env.config.max_episode_steps):
@@ -765,7 +827,7 @@ def render_gif(
             continue
         data.qpos[:] = np.asarray(state.data.qpos)
         mujoco.mj_forward(env.mj_model, data)
-        renderer.update_scene(data, camera)
+        renderer.update_scene(data, camera, scene_option=option)
         frames.append(renderer.render().copy())
         if float(state.termination) > 0 or float(state.truncation) > 0:
             break

@@ -223,7 +223,16 @@ def gaussian_kl(
 
 
 def gaussian_sample(key: jax.Array, mean: jnp.ndarray, log_std: jnp.ndarray) -> jnp.ndarray:
-    """A sample of ``N(mean, exp(log_std)^2)``; ``(..., A)`` like ``mean``."""
+    """A sample of the diagonal Gaussian ``N(mean, exp(log_std)^2)``.
+
+    Args:
+      key: PRNG key.
+      mean: ``(..., A)`` the distribution's mean.
+      log_std: ``(..., A)`` or broadcastable (e.g. ``(A,)``), natural log of the std.
+
+    Returns:
+      ``(..., A)`` shaped and typed like ``mean``.
+    """
     return mean + jnp.exp(log_std) * jax.random.normal(key, jnp.shape(mean), mean.dtype)
 
 
@@ -575,5 +584,12 @@ def make_actor_critic(config: NetworkConfig | None = None) -> ActorCritic:
 
 
 def param_count(params: Params) -> int:
-    """Total number of scalar parameters in a pytree."""
+    """Total number of scalar parameters in a pytree.
+
+    Args:
+      params: a parameter pytree (e.g. from a network's ``init``).
+
+    Returns:
+      The sum of the sizes of its array leaves.
+    """
     return int(sum(x.size for x in jax.tree.leaves(params)))

@@ -117,5 +117,15 @@ def normalize(stats: RunningStats, x: PyTree, clip: float = 10.0, eps: float = 1
 
 
 def denormalize(stats: RunningStats, x: PyTree, eps: float = 1e-4) -> PyTree:
-    """Inverse of :func:`normalize` (for unclipped values): ``x * sqrt(var + eps) + mean``."""
+    """Inverse of :func:`normalize` (for unclipped values): ``x * sqrt(var + eps) + mean``.
+
+    Args:
+      stats: running mean and variance, a pytree matching ``x``.
+      x: normalized values, a pytree with the structure and leaf shapes of ``stats.mean``
+        (leading batch axes allowed).
+      eps: added to the variance, as in :func:`normalize`.
+
+    Returns:
+      ``x`` in the original units, same structure and shapes.
+    """
     return jax.tree.map(lambda v, m, s: v * jnp.sqrt(s + eps) + m, x, stats.mean, stats.var)

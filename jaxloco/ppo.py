@@ -410,7 +410,17 @@ def adaptive_learning_rate(
 
 
 def explained_variance(prediction: jnp.ndarray, target: jnp.ndarray) -> jnp.ndarray:
-    """``1 - Var(target - prediction) / Var(target)``; 0 where ``Var(target)`` is 0."""
+    """``1 - Var(target - prediction) / Var(target)``; 0 where ``Var(target)`` is 0.
+
+    The variances are taken over all elements (e.g. the rollout's ``(T, B)``).
+
+    Args:
+      prediction: value predictions, any shape.
+      target: the regression targets (returns), shaped like ``prediction``.
+
+    Returns:
+      A scalar: 1 for a perfect fit, 0 for predicting the mean, negative for worse.
+    """
     var_t = jnp.var(target)
     safe = jnp.where(var_t > 0, var_t, 1.0)
     return jnp.where(var_t > 0, 1.0 - jnp.var(target - prediction) / safe, 0.0)

@@ -131,12 +131,28 @@ def restitution_to_damping_ratio(e: jnp.ndarray) -> jnp.ndarray:
 
 
 def delay_substeps(delay_s: jnp.ndarray, sim_dt: float) -> jnp.ndarray:
-    """A delay in seconds as a whole number of physics substeps (rounded), int32."""
+    """A delay in seconds as a whole number of physics substeps (rounded).
+
+    Args:
+      delay_s: the delay, s, any shape.
+      sim_dt: the physics timestep, s.
+
+    Returns:
+      int32, shaped like ``delay_s``: ``round(delay_s / sim_dt)``.
+    """
     return jnp.round(delay_s / sim_dt).astype(jnp.int32)
 
 
 def nominal_params(nbody: int, default_friction: float = 1.0) -> RobotParams:
-    """Parameters that leave the model as it is (every row off)."""
+    """Parameters that leave the model as it is (every row off).
+
+    Args:
+      nbody: number of bodies in the model (world included), the length of ``mass_scale``.
+      default_friction: the sliding friction coefficient (the env passes the model's own).
+
+    Returns:
+      ``RobotParams`` with unit scales, zero payload, CoM shift, delay and heightmap drift.
+    """
     return RobotParams(
         friction=jnp.float32(default_friction),
         damping_ratio=jnp.float32(1.0),

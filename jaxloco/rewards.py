@@ -93,51 +93,121 @@ def tracking_kernel(error: jnp.ndarray, sigma: float = 0.5) -> jnp.ndarray:
 
 
 def lin_vel_tracking(B_cmd_xy: jnp.ndarray, B_v_xy: jnp.ndarray, sigma: float = 0.5):
-    """``phi(v_cmd_local - v_local)``: ``(..., 2)`` m/s, base frame -> ``(...)``."""
+    """``phi(v_cmd_local - v_local)``, the linear velocity tracking reward.
+
+    Args:
+      B_cmd_xy: ``(..., 2)`` m/s, commanded planar velocity, base frame.
+      B_v_xy: ``(..., 2)`` m/s, planar base velocity, base frame.
+      sigma: kernel width, (m/s)^2 (see ``tracking_kernel``).
+
+    Returns:
+      ``(...)`` in (0, 1].
+    """
     return tracking_kernel(B_cmd_xy - B_v_xy, sigma)
 
 
 def ang_vel_tracking(yaw_rate_cmd: jnp.ndarray, B_w_z: jnp.ndarray, sigma: float = 0.5):
-    """``phi(w_cmd - w_yaw)``: ``(...)`` rad/s -> ``(...)``."""
+    """``phi(w_cmd - w_yaw)``, the yaw-rate tracking reward.
+
+    Args:
+      yaw_rate_cmd: ``(...)`` rad/s, commanded yaw rate.
+      B_w_z: ``(...)`` rad/s, base yaw rate (base frame z).
+      sigma: kernel width, (rad/s)^2 (see ``tracking_kernel``).
+
+    Returns:
+      ``(...)`` in (0, 1].
+    """
     return tracking_kernel((yaw_rate_cmd - B_w_z)[..., None], sigma)
 
 
 def lin_vel_z(B_v: jnp.ndarray) -> jnp.ndarray:
-    """``v_z^2``: ``(..., 3)`` base-frame linear velocity, m/s -> ``(...)`` m^2/s^2."""
+    """``v_z^2``, the vertical base velocity penalty.
+
+    Args:
+      B_v: ``(..., 3)`` m/s, base linear velocity, base frame.
+
+    Returns:
+      ``(...)`` m^2/s^2.
+    """
     return jnp.square(B_v[..., 2])
 
 
 def ang_vel_xy(B_w: jnp.ndarray) -> jnp.ndarray:
-    """``|w_xy|^2``: ``(..., 3)`` base-frame angular velocity, rad/s -> ``(...)``.
+    """``|w_xy|^2``, the roll and pitch rate penalty.
 
     The paper writes ``|w|^2``; its framework (legged_gym) penalises roll and pitch rates only,
     since the yaw rate is commanded. We follow legged_gym.
+
+    Args:
+      B_w: ``(..., 3)`` rad/s, base angular velocity, base frame.
+
+    Returns:
+      ``(...)`` rad^2/s^2.
     """
     return jnp.sum(jnp.square(B_w[..., :2]), axis=-1)
 
 
 def torques(tau: jnp.ndarray) -> jnp.ndarray:
-    """``|tau|^2``: ``(..., 12)`` N m -> ``(...)``."""
+    """``|tau|^2``, the joint torque penalty.
+
+    Args:
+      tau: ``(..., 12)`` N m, joint torques.
+
+    Returns:
+      ``(...)`` N^2 m^2.
+    """
     return jnp.sum(jnp.square(tau), axis=-1)
 
 
 def joint_acc(qd: jnp.ndarray, last_qd: jnp.ndarray, dt: float) -> jnp.ndarray:
-    """``|(qd - last_qd) / dt|^2``: ``(..., 12)`` rad/s at two control steps ``dt`` s apart."""
+    """``|(qd - last_qd) / dt|^2``, the joint acceleration penalty.
+
+    Args:
+      qd: ``(..., 12)`` rad/s, joint velocities at this control step.
+      last_qd: ``(..., 12)`` rad/s, joint velocities at the previous control step.
+      dt: control period, s.
+
+    Returns:
+      ``(...)`` rad^2/s^4.
+    """
     return jnp.sum(jnp.square((qd - last_qd) / dt), axis=-1)
 
 
 def base_height(base_z_above_terrain: jnp.ndarray, target: float) -> jnp.ndarray:
-    """``(z_target - z)^2`` with ``z`` the base height above the terrain under it, m."""
+    """``(z_target - z)^2``, the base height penalty.
+
+    Args:
+      base_z_above_terrain: ``(...)`` m, base height above the terrain under it.
+      target: m, the target base height.
+
+    Returns:
+      ``(...)`` m^2.
+    """
     return jnp.square(target - base_z_above_terrain)
 
 
 def action_rate(action: jnp.ndarray, last_action: jnp.ndarray) -> jnp.ndarray:
-    """``|a_t - a_{t-1}|^2``: ``(..., 12)`` -> ``(...)``."""
+    """``|a_t - a_{t-1}|^2``, the action rate penalty.
+
+    Args:
+      action: ``(..., 12)`` this step's action (policy output units).
+      last_action: ``(..., 12)`` the previous step's action.
+
+    Returns:
+      ``(...)`` in squared action units.
+    """
     return jnp.sum(jnp.square(action - last_action), axis=-1)
 
 
 def collisions(n_collisions: jnp.ndarray) -> jnp.ndarray:
-    """The number of thigh and calf contacts with the terrain, ``(...)``."""
+    """The number of thigh and calf contacts with the terrain, as a float penalty.
+
+    Args:
+      n_collisions: ``(...)`` count of thigh and calf contacts (any numeric dtype).
+
+    Returns:
+      ``(...)`` float32 count.
+    """
     return jnp.asarray(n_collisions, jnp.float32)
 
 
@@ -155,7 +225,15 @@ def stumble(W_f_feet: jnp.ndarray) -> jnp.ndarray:
 
 
 def joint_error(q: jnp.ndarray, q_default: jnp.ndarray) -> jnp.ndarray:
-    """``|q_default - q|^2``: ``(..., 12)`` rad -> ``(...)``."""
+    """``|q_default - q|^2``, the deviation from the default joint positions.
+
+    Args:
+      q: ``(..., 12)`` rad, joint positions.
+      q_default: ``(..., 12)`` rad (or broadcastable, e.g. ``(12,)``), default joint positions.
+
+    Returns:
+      ``(...)`` rad^2.
+    """
     return jnp.sum(jnp.square(q_default - q), axis=-1)
 
 

@@ -184,6 +184,13 @@ _EPS_CELLS = 1e-4  # makes the half-up rounding of lengths to cells immune to fl
 def tile_cells(tile_size: float, horizontal_scale: float) -> int:
     """Nodes along one side of a tile: ``tile_size / horizontal_scale``, which must be whole.
 
+    Args:
+      tile_size: m, side of the square tile.
+      horizontal_scale: m, node spacing.
+
+    Returns:
+      ``n``, the tile's nodes per side (>= 2).
+
     Raises:
       ValueError: a non-positive argument or a tile size that is not a multiple of the scale.
     """
@@ -373,10 +380,8 @@ def _stone_lattice(
 
 
 # ---------------------------------------------------------------------------------------------
-# Generators. Shared keyword arguments:
-#   tile_size: side of the square tile, m.   horizontal_scale: node spacing s, m.
-#   platform_size: side of the flat spawn platform at the centre, m.
-#   pit_depth: depth of the pits of the sparse terrains below the platform, m.
+# Generators. Their shared arguments (key, difficulty, tile_size, horizontal_scale,
+# platform_size, pit_depth) are documented once, in _GENERATOR_ARGS after the definitions.
 # Each returns (n, n) float32 heights, m, n = tile_size / horizontal_scale.
 # ---------------------------------------------------------------------------------------------
 
@@ -391,6 +396,9 @@ def flat(
     pit_depth: float = 1.0,
 ) -> jax.Array:
     """Zero height everywhere (key and difficulty unused).
+
+    Returns:
+      ``(n, n)`` zeros, m.
 
     Example:
       >>> flat(jax.random.key(0), 0.0, tile_size=1.0, horizontal_scale=0.5, platform_size=0.5).shape
@@ -413,6 +421,9 @@ def smooth(
     """A pyramid slope: 0 at the tile's edge, rising (hill) or falling (valley, the key's coin)
     ``slope`` m per m to the flat platform. legged_gym's ``pyramid_sloped_terrain`` with a true
     constant slope.
+
+    Args:
+      slope: m per m, the pyramid's slope magnitude.
 
     Returns:
       ``(n, n)`` heights, m.
@@ -439,6 +450,12 @@ def rough(
     """legged_gym's rough slope: ``smooth`` plus uniform noise in ``[-amplitude, amplitude]`` m
     drawn on a ``lattice``-spaced grid in multiples of ``step`` and bilinear between; none on
     the platform.
+
+    Args:
+      slope: m per m, the pyramid's slope magnitude (as ``smooth``).
+      amplitude: m, half-range of the noise.
+      lattice: m, spacing of the noise's nodes.
+      step: m, the noise is a multiple of it.
 
     Returns:
       ``(n, n)`` heights, m.
@@ -474,6 +491,10 @@ def stairs_up(
     Steps are ``step_width`` rounded to whole cells wide and ``step_height`` high; as many as fit
     outside the platform (legged_gym's ``pyramid_stairs_terrain`` with a negative step).
 
+    Args:
+      step_width: m, tread width (rounded to whole cells).
+      step_height: m, riser height.
+
     Returns:
       ``(n, n)`` heights, m (``<= 0``).
     """
@@ -501,6 +522,10 @@ def stairs_down(
     step_height: Ramp = (0.05, 0.23),
 ) -> jax.Array:
     """Pyramid stairs descending from the platform (highest) to the tile's edge (height 0).
+
+    Args:
+      step_width: m, tread width (rounded to whole cells).
+      step_height: m, riser height.
 
     Returns:
       ``(n, n)`` heights, m (``>= 0``).
@@ -532,6 +557,11 @@ def discrete(
     """legged_gym's discrete obstacles: ``num_rects`` axis-aligned rectangles with sides uniform
     in ``rect_size_range`` m, heights drawn from ``{-h, -h/2, h/2, h}``, later ones painted over
     earlier ones, on ground at 0.
+
+    Args:
+      height: m, the obstacle height ``h``.
+      num_rects: number of rectangles.
+      rect_size_range: ``(min, max)`` m, side lengths (rounded to whole cells).
 
     Returns:
       ``(n, n)`` heights, m, within ``[-h, h]``.
@@ -573,6 +603,12 @@ def stones(
     to at least one), rows along y offset by whole cells uniform in ``[-shift, shift]``, tops
     uniform in ``[-height, height]``, over a pit at ``-pit_depth``.
 
+    Args:
+      size: m, stone width.
+      gap: m, gap between stones.
+      shift: m, the largest row offset.
+      height: m, half-range of the stone tops.
+
     Returns:
       ``(n, n)`` heights, m.
 
@@ -601,6 +637,12 @@ def small_stones(
 ) -> jax.Array:
     """OOD: ``stones`` with smaller, denser stones (see the module table).
 
+    Args:
+      size: m, stone width.
+      gap: m, gap between stones.
+      shift: m, the largest row offset.
+      height: m, half-range of the stone tops.
+
     Returns:
       ``(n, n)`` heights, m.
     """
@@ -627,6 +669,11 @@ def stones_rough(
     step: float = 0.005,
 ) -> jax.Array:
     """OOD S+R: the paper's stones with ``rough``'s noise added to the stone tops.
+
+    Args:
+      amplitude: m, half-range of the noise (as ``rough``).
+      lattice: m, spacing of the noise's nodes.
+      step: m, the noise is a multiple of it.
 
     Returns:
       ``(n, n)`` heights, m.
@@ -665,6 +712,9 @@ def stones_stairs_up(
     """OOD S+SU: the paper's stones, each ring of stones around the centre one ``step_height``
     higher than the ring inside it (the pit follows, ``pit_depth`` below its ring).
 
+    Args:
+      step_height: m, rise from one ring of stones to the next.
+
     Returns:
       ``(n, n)`` heights, m.
     """
@@ -692,6 +742,9 @@ def stones_stairs_down(
     step_height: Ramp = (0.05, 0.23),
 ) -> jax.Array:
     """OOD S+SD: as ``stones_stairs_up`` but each ring ``step_height`` lower.
+
+    Args:
+      step_height: m, drop from one ring of stones to the next.
 
     Returns:
       ``(n, n)`` heights, m.
@@ -724,6 +777,11 @@ def beams(
     """OOD: parallel beams along x, ``width`` m wide (whole cells), ``pitch`` m apart, one centred
     on the tile's centre line, tops uniform in ``[-height, height]``, over a pit at
     ``-pit_depth``.
+
+    Args:
+      width: m, beam width.
+      pitch: m, distance between beam centre lines (whole cells, at least two).
+      height: m, half-range of the beam tops.
 
     Returns:
       ``(n, n)`` heights, m.
@@ -765,6 +823,14 @@ def pallets(
     tile centre; their top boards run along y, ``board`` m wide with ``slot`` m slots between
     (whole cells, slot and spacing at least one); a pallet's top is ``pallet_height`` plus a
     uniform draw in ``[0, extra_height]`` m; slots and spacing drop to the ground.
+
+    Args:
+      board: m, width of a top board.
+      slot: m, slot between boards.
+      spacing: m, gap between pallets.
+      footprint: ``(x, y)`` m, a pallet's size.
+      pallet_height: m, the base height of a pallet's top.
+      extra_height: m, the largest extra height drawn per pallet.
 
     Returns:
       ``(n, n)`` heights, m.
@@ -813,6 +879,12 @@ def circles(
     gap`` with one on the tile centre, each moved by a whole number of cells up to ``jitter`` per
     axis, capped so that neighbours stay at least one cell apart.
 
+    Args:
+      diameter: m, disc diameter.
+      gap: m, the nominal gap between neighbouring discs.
+      jitter: m, the largest per-axis displacement of a disc.
+      height: m, half-range of the disc tops.
+
     Returns:
       ``(n, n)`` heights, m.
     """
@@ -858,6 +930,11 @@ def pits(
     cell leaves, so neighbouring holes stay at least half of ``pitch - size`` apart.
     (``pit_depth`` is unused: the depth is this terrain's difficulty.)
 
+    Args:
+      size: m, hole width (at most ``pitch`` less one cell).
+      depth: m, hole depth.
+      pitch: m, lattice cell size (whole cells, at least two).
+
     Returns:
       ``(n, n)`` heights, m.
     """
@@ -893,6 +970,10 @@ def gaps(
     ``pit_depth`` deep, the first at the platform's edge, ``land`` m of ground (0) between.
     Key unused.
 
+    Args:
+      width: m, trench width.
+      land: m, ground between trenches (whole cells, at least one).
+
     Returns:
       ``(n, n)`` heights, m.
     """
@@ -904,6 +985,38 @@ def gaps(
     trench = (r >= 1) & (jnp.mod(r - 1, ng + nl) < ng)
     return _with_platform(t, jnp.where(trench, -pit_depth, 0.0))
 
+
+_GENERATOR_ARGS = """\
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in [0, 1] (clipped); every ``Ramp`` parameter is linear in it.
+      tile_size: m, side of the square tile (a multiple of ``horizontal_scale``).
+      horizontal_scale: m, node spacing ``s``; ``n = tile_size / horizontal_scale``.
+      platform_size: m, side of the flat spawn platform at the tile's centre.
+      pit_depth: m, depth of the sparse terrains' pits below the platform.
+"""
+"""The ``Args`` entries every generator shares, added to each generator's docstring below."""
+
+
+def _document_generator(fn):
+    """Put the shared ``_GENERATOR_ARGS`` at the top of ``fn``'s ``Args:`` section (adding one
+    before ``Returns:`` if it has none)."""
+    doc = fn.__doc__
+    if not doc:  # python -OO
+        return fn
+    if "\n    Args:\n" in doc:
+        doc = doc.replace("\n    Args:\n", "\n    Args:\n" + _GENERATOR_ARGS, 1)
+    else:
+        args = "\n    Args:\n" + _GENERATOR_ARGS
+        doc = doc.replace("\n    Returns:\n", args + "\n    Returns:\n", 1)
+    fn.__doc__ = doc
+    return fn
+
+
+for _fn in (flat, smooth, rough, stairs_up, stairs_down, discrete, stones, small_stones,
+            stones_rough, stones_stairs_up, stones_stairs_down, beams, pallets, circles, pits,
+            gaps):
+    _document_generator(_fn)
+del _fn
 
 Generator = Callable[..., jax.Array]
 
@@ -1100,7 +1213,17 @@ def _batched_generator(
 
 def tile_key(key: jax.Array, name: str, level: int, copy: int = 0) -> jax.Array:
     """The key ``build_grid`` gives the tile of terrain ``name`` at ``level`` (``copy``-th column
-    of that name)."""
+    of that name).
+
+    Args:
+      key: the grid's terrain PRNG key.
+      name: terrain name (a key of ``GENERATORS``).
+      level: difficulty level (the tile's row in a curriculum grid).
+      copy: which column of that terrain, counting from 0.
+
+    Returns:
+      A PRNG key, shaped like ``key``: ``key`` folded with the name's CRC32, ``copy``, ``level``.
+    """
     return jax.random.fold_in(
         jax.random.fold_in(jax.random.fold_in(key, _name_id(name)), copy), level
     )
@@ -1235,6 +1358,18 @@ def grid_from_heights(
 
 def tile_heights(grid: TerrainGrid, row: int, col: int) -> jax.Array:
     """The ``(n, n)`` heights of tile ``(row, col)`` (static indices), as its generator made them.
+
+    Args:
+      grid: the terrain grid.
+      row: tile row (static int, in ``[0, rows)``).
+      col: tile column (static int, in ``[0, columns)``).
+
+    Returns:
+      ``(n, n)`` heights, m, ``n = tile_cells(grid.tile_size, grid.horizontal_scale)``; a view
+      of ``grid.heights`` without the border.
+
+    Raises:
+      ValueError: the tile is outside the grid.
 
     Example:
       >>> grid = build_grid(jax.random.key(0), TEST)
@@ -1477,6 +1612,10 @@ def hfield_mjcf(hfield: HField, *, name: str = "terrain") -> tuple[str, str]:
     be megabytes of text) and the world ``<geom>``. Fill the data after compiling with
     ``write_hfield_data``.
 
+    Args:
+      hfield: from ``to_hfield``.
+      name: name of both the hfield asset and the geom.
+
     Returns:
       ``(asset_xml, geom_xml)``.
     """
@@ -1490,6 +1629,11 @@ def hfield_mjcf(hfield: HField, *, name: str = "terrain") -> tuple[str, str]:
 def write_hfield_data(model, hfield: HField, *, name: str = "terrain") -> None:
     """Copy ``hfield.data`` into a compiled ``mujoco.MjModel``'s heightfield ``name`` (do it
     before ``mjx.put_model``).
+
+    Args:
+      model: compiled ``mujoco.MjModel``, modified in place.
+      hfield: from ``to_hfield`` (its ``data`` must be ``(nrow, ncol)`` like the model's).
+      name: name of the model's heightfield.
 
     Raises:
       ValueError: the model's heightfield has another shape.

@@ -346,7 +346,14 @@ def apply_overrides(config: TrainConfig, overrides: Sequence[str]) -> TrainConfi
 
 
 def config_to_dict(config) -> dict:
-    """A config dataclass (nested) as JSON-ready dicts and lists."""
+    """A config dataclass (nested) as JSON-ready dicts and lists.
+
+    Args:
+      config: a (possibly nested) config dataclass instance, e.g. a :class:`TrainConfig`.
+
+    Returns:
+      A dict of its fields; nested dataclasses become dicts, tuples become lists.
+    """
     return json.loads(json.dumps(dataclasses.asdict(config)))
 
 
@@ -381,6 +388,12 @@ def _from_json(cls: type, data: dict, where: str):
 def config_from_dict(data: dict) -> TrainConfig:
     """Inverse of :func:`config_to_dict` for a :class:`TrainConfig`.
 
+    Args:
+      data: a dict as written by :func:`config_to_dict` (fields left out keep their defaults).
+
+    Returns:
+      The :class:`TrainConfig`.
+
     Raises:
       ValueError: a field the current :class:`TrainConfig` does not have (named).
     """
@@ -388,12 +401,24 @@ def config_from_dict(data: dict) -> TrainConfig:
 
 
 def save_config(config: TrainConfig, path: str | Path) -> None:
-    """Write ``config`` as indented JSON to ``path``."""
+    """Write ``config`` as indented JSON to ``path``.
+
+    Args:
+      config: the training configuration.
+      path: the JSON file to write (overwritten).
+    """
     Path(path).write_text(json.dumps(config_to_dict(config), indent=2) + "\n")
 
 
 def load_config(path: str | Path) -> TrainConfig:
-    """Read a :class:`TrainConfig` from a JSON file or from a run directory's ``config.json``."""
+    """Read a :class:`TrainConfig` from a JSON file or from a run directory's ``config.json``.
+
+    Args:
+      path: a JSON file (from :func:`save_config`) or a run directory.
+
+    Returns:
+      The :class:`TrainConfig` (see :func:`config_from_dict`).
+    """
     path = Path(path)
     if path.is_dir():
         path = path / "config.json"
@@ -422,7 +447,14 @@ class TrainCarry(NamedTuple):
 
 
 def make_mesh(devices: Sequence[jax.Device] | None = None) -> Mesh:
-    """A one-axis (``"data"``) mesh over ``devices`` (default: all devices of all processes)."""
+    """A one-axis (``"data"``) mesh over ``devices`` (default: all devices of all processes).
+
+    Args:
+      devices: the devices to shard the environments over (``None``: ``jax.devices()``).
+
+    Returns:
+      A ``jax.sharding.Mesh`` with the single axis ``DATA_AXIS``.
+    """
     devices = jax.devices() if devices is None else list(devices)
     return Mesh(np.asarray(devices), (DATA_AXIS,))
 
@@ -448,12 +480,30 @@ def carry_sharding(carry_like: TrainCarry, mesh: Mesh) -> TrainCarry:
 
 
 def make_env(config: TrainConfig) -> LocomotionEnv:
-    """The training environment of ``config`` (terrain grid from ``config.terrain_seed``)."""
+    """The training environment of ``config`` (terrain grid from ``config.terrain_seed``).
+
+    Args:
+      config: the training configuration (its ``env`` and ``terrain_seed``).
+
+    Returns:
+      The :class:`~jaxloco.env.LocomotionEnv`.
+    """
     return LocomotionEnv(config.env, terrain_key=config.terrain_seed)
 
 
 def make_stage_ppo(config: TrainConfig, stage: int = 1) -> PPO:
-    """PPO of training stage 1 (``config.ppo``) or 2 (entropy ``config.stage2_entropy_coef``)."""
+    """PPO of training stage 1 (``config.ppo``) or 2 (entropy ``config.stage2_entropy_coef``).
+
+    Args:
+      config: the training configuration (its ``network``, ``ppo``, ``stage2_entropy_coef``).
+      stage: 1 or 2.
+
+    Returns:
+      The :class:`~jaxloco.ppo.PPO` of ``config.network``'s actor-critic.
+
+    Raises:
+      ValueError: ``stage`` is not 1 or 2.
+    """
     net = make_actor_critic(config.network)
     if stage == 1:
         return make_ppo(net, config.ppo)
@@ -711,7 +761,16 @@ def _from_savable(saved: dict, abstract, shardings):
 
 
 def checkpoint_manager(run_dir: str | Path, keep: int = 3, read_only: bool = False):
-    """The orbax ``CheckpointManager`` of ``run_dir/checkpoints`` (steps = iterations done)."""
+    """The orbax ``CheckpointManager`` of ``run_dir/checkpoints`` (steps = iterations done).
+
+    Args:
+      run_dir: the run directory.
+      keep: the most checkpoints kept (older ones are deleted).
+      read_only: open for restoring only (no directory is created, nothing deleted).
+
+    Returns:
+      An ``orbax.checkpoint.CheckpointManager`` (synchronous saves).
+    """
     import orbax.checkpoint as ocp
 
     options = ocp.CheckpointManagerOptions(
@@ -856,17 +915,19 @@ class _Logger:
 
 
 def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
-    """``learning_curve.png``: mean reward per step and mean terrain level vs env steps."""
-    import matplotlib
+    """``learning_curve.png``: mean reward per step and mean terrain level vs env steps.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Builds a ``matplotlib.figure.Figure`` directly: no pyplot, so the caller's backend and
+    figures are left alone.
+    """
+    from matplotlib.figure import Figure
 
     rows = [json.loads(ln) for ln in metrics_path.read_text().splitlines() if ln.strip()]
     if not rows:
         return
     x = np.asarray([r["env_steps"] for r in rows], np.float64)
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), layout="constrained")
+    fig = Figure(figsize=(9, 3.2), layout="constrained")
+    axes = fig.subplots(1, 2)
     axes[0].plot(x, [r.get("reward/total", np.nan) for r in rows])
     axes[0].set_ylabel("mean reward per step")
     axes[1].plot(x, [r.get("env/terrain_level", np.nan) for r in rows])
@@ -875,7 +936,6 @@ def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
         ax.set_xlabel("environment steps")
         ax.grid(alpha=0.3)
     fig.savefig(out, dpi=100)
-    plt.close(fig)
 
 
 def _to_host(x: jax.Array) -> float:

@@ -114,7 +114,6 @@ class EnvConfig:
       leg_radius: m, radius of the legs for the terrain-array collision test.
       spawn_xy_range: m, spawn offset from the tile centre, uniform in ``[-r, r]^2``.
       spawn_yaw_range: rad, spawn heading uniform in ``[-r, r]`` (0: facing world +x).
-      max_push_steps: physics-free bound on a push's length in control steps (derived).
     """
 
     sim_dt: float = 0.005

@@ -61,6 +61,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--terrain-seed", type=int, default=d.terrain_seed,
                    help="evaluation tiles (training uses 0)")
     p.add_argument("--noise", action="store_true", help="keep the run's observation noise")
+    p.add_argument("--action-delay", type=float, default=d.action_delay_s,
+                   help="s, the robot's action delay (default 0: acts at once)")
     p.add_argument("--out", type=Path)
     p.add_argument("--gif", action="store_true", help="also render rollout.gif (stones level 5)")
     return p.parse_args(argv)
@@ -89,7 +91,7 @@ def eval_config(args) -> ev.EvalConfig:
         sweep_velocities=tuple(args.velocities),
         sweep_levels=tuple(args.sweep_levels) if args.sweep_levels else None,
         batch_size=args.batch_size, seed=args.seed, terrain_seed=args.terrain_seed,
-        observation_noise=args.noise,
+        observation_noise=args.noise, action_delay_s=args.action_delay,
     )
 
 

@@ -109,6 +109,9 @@ class EvalConfig:
       terrain_seed: seed of the evaluation tiles (training uses 0).
       terrain: tile size, resolution, number of levels of the evaluation tiles.
       observation_noise: keep the run's observation noise (default off, as legged_gym's play).
+      action_delay_s: s, the evaluated robot's action delay (rounded to whole physics substeps);
+        every other randomization row is off. 0 (default): the simulator's robot, which acts on
+        an action at once; the paper's training range is [0, 40] ms.
     """
 
     terrains: tuple[str, ...] = terrain_lib.TRAINING_TYPES + terrain_lib.OOD_TYPES
@@ -125,6 +128,7 @@ class EvalConfig:
     terrain_seed: int = 1
     terrain: terrain_lib.TerrainConfig = terrain_lib.EVALUATION
     observation_noise: bool = False
+    action_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
         unknown = [t for t in self.terrains + ((self.sweep_terrain,) if self.sweep_terrain else ())
@@ -139,6 +143,9 @@ class EvalConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"EvalConfig: argument '{name}' must be > 0; "
                                  f"got {getattr(self, name)!r}")
+        if not self.action_delay_s >= 0:
+            raise ValueError(f"EvalConfig: argument 'action_delay_s' must be >= 0 s; "
+                             f"got {self.action_delay_s!r}")
 
     @property
     def all_levels(self) -> tuple[int, ...]:
@@ -239,9 +246,10 @@ def load_policy(run_dir: str | Path, obs_example, step: int | None = None,
 def eval_env_config(base: EnvConfig, cfg: EvalConfig) -> EnvConfig:
     """``base`` (a run's environment) set up for evaluation.
 
-    Facing +x (``spawn_yaw_range = 0``), no domain randomization, no observation noise (unless
-    ``cfg.observation_noise``), episodes of ``cfg.duration_s``, the command fixed at
-    ``(cfg.velocity, 0, 0)`` and never resampled within the episode, ``cfg.terrain`` tiles.
+    Facing +x (``spawn_yaw_range = 0``), no domain randomization but the action delay
+    ``cfg.action_delay_s``, no observation noise (unless ``cfg.observation_noise``), episodes of
+    ``cfg.duration_s``, the command fixed at ``(cfg.velocity, 0, 0)`` and never resampled within
+    the episode, ``cfg.terrain`` tiles.
 
     Args:
       base: the environment the policy was trained in.
@@ -257,7 +265,10 @@ def eval_env_config(base: EnvConfig, cfg: EvalConfig) -> EnvConfig:
     return dataclasses.replace(
         base,
         spawn_yaw_range=0.0,
-        randomization=NO_RANDOMIZATION,
+        randomization=dataclasses.replace(
+            NO_RANDOMIZATION,
+            action_delay_s=(cfg.action_delay_s, cfg.action_delay_s) if cfg.action_delay_s else None,
+        ),
         noise=base.noise if cfg.observation_noise else None,
         episode_length_s=cfg.duration_s,
         commands=command,

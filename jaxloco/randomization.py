@@ -16,7 +16,7 @@ environment where they act. A range set to ``None`` turns its row off (the nomin
 | motor strength  | x[0.9, 1.1]            | per joint, multiplies the PD torque               |
 | Kp, Kd          | x[0.9, 1.1] of 40, 1.0 | per robot                                         |
 | initial joints  | x[0.5, 1.5] of default | per joint, at reset                               |
-| action delay    | [0, 40] ms             | whole physics substeps (5 ms each), 0..8          |
+| action delay    | [0, 40] ms             | 0..8 whole 5 ms substeps, each equally likely     |
 | external force  | [-30, 30]^3 N          | on the trunk, in pushes (see ``push_*``)          |
 | heightmap drift | [-0.05, 0.05]^3 m      | every height-scan point, per episode              |
 
@@ -143,6 +143,17 @@ def delay_substeps(delay_s: jnp.ndarray, sim_dt: float) -> jnp.ndarray:
     return jnp.round(delay_s / sim_dt).astype(jnp.int32)
 
 
+def _uniform_substeps(key, rng: Range, sim_dt: float) -> jnp.ndarray:
+    # Every whole number of substeps in the range is equally likely. Rounding a uniform delay
+    # would give the two ends half the weight of the others, and the end 0 (no delay) is the one
+    # a policy meets in plain simulation: a flat-ground policy trained that way fell at 0 ms and
+    # walked at 5..40 ms (RESULTS.md).
+    if rng is None:
+        return jnp.int32(0)
+    lo, hi = delay_substeps(jnp.asarray(rng, jnp.float32), sim_dt)
+    return jax.random.randint(key, (), lo, hi + 1, jnp.int32)
+
+
 def nominal_params(nbody: int, default_friction: float = 1.0) -> RobotParams:
     """Parameters that leave the model as it is (every row off).
 
@@ -214,7 +225,7 @@ def sample_params(
         motor_strength=_uniform(k[5], config.motor_strength, (12,), 1.0),
         kp_scale=_uniform(k[6], config.kp_scale, (), 1.0),
         kd_scale=_uniform(k[7], config.kd_scale, (), 1.0),
-        delay=delay_substeps(_uniform(k[8], delay, ()), sim_dt),
+        delay=_uniform_substeps(k[8], delay, sim_dt),
         heightmap_drift=_uniform(k[9], None if d is None else (-d, d), (3,)),
     )
 

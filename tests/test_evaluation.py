@@ -127,6 +127,17 @@ def test_tasks_share_the_sweep_groups_of_the_terrain_protocol():
     assert set(task.columns) == {("smooth", 0), ("smooth", 9), ("stones", 0), ("stones", 9)}
 
 
+def test_eval_env_is_the_nominal_robot_with_only_the_chosen_action_delay():
+    base = EnvConfig()
+    plain = ev.eval_env_config(base, SMALL)
+    assert plain.randomization == ev.NO_RANDOMIZATION and plain.spawn_yaw_range == 0.0
+    delayed = ev.eval_env_config(base, ev.EvalConfig(terrains=("smooth",), action_delay_s=0.02))
+    assert delayed.randomization.action_delay_s == (0.02, 0.02)
+    assert delayed.randomization.friction is None and delayed.randomization.push_force_n is None
+    with pytest.raises(ValueError, match="action_delay_s"):
+        ev.EvalConfig(action_delay_s=-0.01)
+
+
 def test_eval_grid_columns_hold_one_level_along_x():
     cfg = terrain.TEST
     cols = [("stones", 2), ("smooth", 0)]

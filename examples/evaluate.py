@@ -64,7 +64,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--action-delay", type=float, default=d.action_delay_s,
                    help="s, the robot's action delay (default 0: acts at once)")
     p.add_argument("--out", type=Path)
-    p.add_argument("--gif", action="store_true", help="also render rollout.gif (stones level 5)")
+    p.add_argument("--gif", action="store_true", help="also render rollout.gif of one robot")
+    p.add_argument("--gif-terrain", default="stones", help="the GIF's terrain (default stones)")
+    p.add_argument("--gif-level", type=int, default=5, help="the GIF's level (default 5)")
     return p.parse_args(argv)
 
 
@@ -141,7 +143,8 @@ def main(argv=None) -> int:
     write_outputs(rows, out)
     if args.gif and first_policy is not None:
         policy, base, _ = first_policy
-        why = ev.render_gif(policy, base, "stones", 5, out / "rollout.gif")
+        why = ev.render_gif(policy, base, args.gif_terrain, args.gif_level, out / "rollout.gif",
+                            velocity=args.velocity)
         print(why or f"wrote {out / 'rollout.gif'}")
     return 0
 

@@ -915,7 +915,8 @@ class _Logger:
 
 
 def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
-    """``learning_curve.png``: mean reward per step and mean terrain level vs env steps.
+    """``learning_curve.png`` vs env steps: mean reward per step, mean length of the episodes that
+    ended (steps), and the mean terrain level where it changes (a one-level terrain has none).
 
     Builds a ``matplotlib.figure.Figure`` directly: no pyplot, so the caller's backend and
     figures are left alone.
@@ -926,13 +927,16 @@ def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
     if not rows:
         return
     x = np.asarray([r["env_steps"] for r in rows], np.float64)
-    fig = Figure(figsize=(9, 3.2), layout="constrained")
-    axes = fig.subplots(1, 2)
-    axes[0].plot(x, [r.get("reward/total", np.nan) for r in rows])
-    axes[0].set_ylabel("mean reward per step")
-    axes[1].plot(x, [r.get("env/terrain_level", np.nan) for r in rows])
-    axes[1].set_ylabel("mean terrain level")
-    for ax in axes:
+    panels = [("reward/total", "mean reward per step"),
+              ("episode/length", "mean episode length (steps)")]
+    levels = [r.get("env/terrain_level", np.nan) for r in rows]
+    if np.nanmax(levels, initial=0.0) != np.nanmin(levels, initial=0.0):
+        panels.append(("env/terrain_level", "mean terrain level"))
+    fig = Figure(figsize=(4.5 * len(panels), 3.2), layout="constrained")
+    axes = fig.subplots(1, len(panels))
+    for ax, (key, label) in zip(axes, panels, strict=True):
+        ax.plot(x, [r.get(key, np.nan) for r in rows])
+        ax.set_ylabel(label)
         ax.set_xlabel("environment steps")
         ax.grid(alpha=0.3)
     fig.savefig(out, dpi=100)

@@ -13,6 +13,14 @@ A command is ``[vx, vy, yaw_rate]`` (m/s, m/s, rad/s). Two modes:
 The rotation is the heading (yaw) only, not the full base orientation: commands are horizontal,
 and roll or pitch of the trunk should not shrink them. The yaw rate is about the world z axis
 and is the same in both frames.
+
+Heading commands (legged_gym's ``heading_command``, off by default): the third component is then a
+target heading (rad, world frame) instead of a yaw rate, and the yaw rate the policy sees and is
+rewarded for is ``clip(heading_gain * wrap(heading - yaw))`` (:func:`resolve_heading`). With
+directly sampled yaw rates and world-frame velocities the robot chooses its own heading; our
+flat and curriculum runs settled on facing away from the command (the running mean of the
+observed forward command was -0.48 m/s, RESULTS.md). A commanded heading keeps the command's
+direction in the robot's frame as uniform as it was sampled.
 """
 
 from __future__ import annotations
@@ -33,6 +41,8 @@ __all__ = [
     "world_to_local_command",
     "local_to_world_command",
     "command_observation",
+    "wrap_angle",
+    "resolve_heading",
 ]
 
 MODES = ("global", "local")
@@ -52,9 +62,9 @@ class CommandConfig:
     Defaults follow legged_gym's ``LeggedRobotCfg.commands`` (ranges ``lin_vel_x = lin_vel_y =
     [-1, 1]`` m/s, ``ang_vel_yaw = [-1, 1]`` rad/s, ``resampling_time = 10`` s, and
     ``_resample_commands`` zeroing linear commands of norm ``<= 0.2`` m/s), the framework the paper
-    trains in; the paper does not list its ranges. legged_gym's heading mode (yaw rate computed
-    from a sampled heading) is not implemented: the yaw rate is sampled directly, as legged_gym
-    does with ``heading_command = False``.
+    trains in; the paper does not list its ranges. By default the yaw rate is sampled directly,
+    as legged_gym does with ``heading_command = False``; ``heading`` turns on its heading mode
+    (legged_gym's default), where the yaw rate follows a sampled target heading.
 
     Attributes:
       lin_vel_x: ``(low, high)`` m/s, forward velocity (world x in global mode, base x in local).
@@ -65,6 +75,10 @@ class CommandConfig:
       zero_below: m/s; a sampled linear command with ``|(vx, vy)| <= zero_below`` is set to
         ``(0, 0)`` so that the robot also learns to stand (legged_gym: 0.2). ``0`` disables it. The
         yaw rate is never zeroed.
+      heading: ``(low, high)`` rad, or ``None`` (default). When set, the command's third
+        component is a target heading sampled in this range (legged_gym: ``(-pi, pi)``) and the
+        yaw-rate command follows from it (:func:`resolve_heading`), clipped to ``yaw_rate``.
+      heading_gain: 1/s, yaw-rate command per radian of heading error (legged_gym: 0.5).
     """
 
     lin_vel_x: tuple[float, float] = (-1.0, 1.0)
@@ -73,9 +87,12 @@ class CommandConfig:
     mode: str = "global"
     resampling_time: float = 10.0
     zero_below: float = 0.2
+    heading: tuple[float, float] | None = None
+    heading_gain: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("lin_vel_x", "lin_vel_y", "yaw_rate"):
+        names = ("lin_vel_x", "lin_vel_y", "yaw_rate") + (("heading",) if self.heading else ())
+        for name in names:
             rng = tuple(float(v) for v in getattr(self, name))
             if len(rng) != 2 or not rng[0] <= rng[1]:
                 raise ValueError(
@@ -89,16 +106,19 @@ class CommandConfig:
             raise ValueError(
                 f"CommandConfig: argument 'zero_below' must be >= 0; got {self.zero_below!r}"
             )
+        _validate.positive("CommandConfig", "heading_gain", self.heading_gain)
 
     @property
     def low(self) -> tuple[float, float, float]:
-        """Lower bounds ``(vx, vy, yaw_rate)``."""
-        return (self.lin_vel_x[0], self.lin_vel_y[0], self.yaw_rate[0])
+        """Lower bounds of the sampled ``(vx, vy, yaw_rate or heading)``."""
+        third = self.heading if self.heading else self.yaw_rate
+        return (self.lin_vel_x[0], self.lin_vel_y[0], third[0])
 
     @property
     def high(self) -> tuple[float, float, float]:
-        """Upper bounds ``(vx, vy, yaw_rate)``."""
-        return (self.lin_vel_x[1], self.lin_vel_y[1], self.yaw_rate[1])
+        """Upper bounds of the sampled ``(vx, vy, yaw_rate or heading)``."""
+        third = self.heading if self.heading else self.yaw_rate
+        return (self.lin_vel_x[1], self.lin_vel_y[1], third[1])
 
 
 PAPER_COMMANDS = CommandConfig()
@@ -126,7 +146,8 @@ def sample_command(
 
     Returns:
       ``(*shape, 3)`` float32 ``[vx, vy, yaw_rate]`` (m/s, m/s, rad/s): world frame in
-      ``"global"`` mode (``W_cmd``), base frame in ``"local"`` mode (``B_cmd``).
+      ``"global"`` mode (``W_cmd``), base frame in ``"local"`` mode (``B_cmd``). With heading
+      commands the third component is the target heading (rad, world frame) instead.
     """
     shape = (int(shape),) if isinstance(shape, int) else tuple(int(s) for s in shape)
     low = jnp.asarray(config.low, jnp.float32)
@@ -167,6 +188,59 @@ def resample_where(
         )
     fresh = sample_command(key, config, command.shape[:-1])
     return jnp.where(mask[..., None], fresh, command)
+
+
+def wrap_angle(angle: jnp.ndarray) -> jnp.ndarray:
+    """An angle wrapped into ``[-pi, pi)``.
+
+    Args:
+      angle: ``(...)`` rad.
+
+    Returns:
+      ``(...)`` rad, ``angle`` plus a whole number of turns, in ``[-pi, pi)``.
+    """
+    angle = jnp.asarray(angle)
+    return jnp.mod(angle + jnp.pi, 2.0 * jnp.pi) - jnp.pi
+
+
+def resolve_heading(
+    cmd: jnp.ndarray, yaw: jnp.ndarray, config: CommandConfig = PAPER_COMMANDS
+) -> jnp.ndarray:
+    """The stored command with its third component as a yaw rate.
+
+    Without heading commands (``config.heading is None``) the stored command already holds the
+    yaw rate and is returned as it is. With them, its third component is the target heading and
+    the yaw rate is ``clip(config.heading_gain * wrap_angle(heading - yaw), *config.yaw_rate)``:
+    turn the short way towards the heading, at most as fast as the yaw-rate range allows
+    (legged_gym's ``heading_command``).
+
+    Example::
+
+      >>> cfg = CommandConfig(heading=(-jnp.pi, jnp.pi))
+      >>> resolve_heading(jnp.array([1.0, 0.0, 1.0]), 0.2, cfg)   # 0.8 rad to turn, left
+      Array([1. , 0. , 0.4], dtype=float32)
+
+    Args:
+      cmd: ``(..., 3)`` the stored ``[vx, vy, yaw_rate or heading]`` (either mode's frame).
+      yaw: ``(...)`` rad, the base heading; batch axes broadcast with ``cmd``'s.
+      config: the command config (a Python constant).
+
+    Returns:
+      ``(..., 3)`` ``[vx, vy, yaw_rate]`` in the stored command's frame (rad/s).
+
+    Raises:
+      ValueError: ``cmd``'s last axis is not 3, or the batch axes do not broadcast.
+    """
+    cmd = _validate.trailing("resolve_heading", "cmd", cmd, (3,))
+    if config.heading is None:
+        return cmd
+    yaw = jnp.asarray(yaw)
+    batch = _validate.broadcast_batch("resolve_heading", cmd=(cmd, 1), yaw=(yaw, 0))
+    dtype = jnp.result_type(cmd.dtype, yaw.dtype, jnp.float32)
+    cmd = jnp.broadcast_to(cmd.astype(dtype), batch + (3,))
+    rate = config.heading_gain * wrap_angle(cmd[..., 2] - yaw.astype(dtype))
+    rate = jnp.clip(rate, config.yaw_rate[0], config.yaw_rate[1])
+    return jnp.concatenate([cmd[..., :2], rate[..., None]], axis=-1)
 
 
 def _rotate_command(fn: str, cmd, yaw, inverse: bool) -> jnp.ndarray:

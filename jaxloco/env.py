@@ -178,7 +178,8 @@ class EnvState:
       reward: ``()`` reward of the step that led here.
       termination: ``()`` float, 1 if that step ended the episode by failure.
       truncation: ``()`` float, 1 if it ended by time-out (bootstrap the value).
-      W_command: ``(3,)`` the stored command (world frame in global mode, base frame in local).
+      W_command: ``(3,)`` the stored command (world frame in global mode, base frame in local;
+        with heading commands the third entry is the target heading, rad).
       action_history: ``(3, 12)`` the last actions, newest first.
       last_qd: ``(12,)`` rad/s joint velocities of the previous control step.
       params: this robot's randomized ``RobotParams``.
@@ -392,7 +393,9 @@ class LocomotionEnv:
         q = qpos[idx.qpos_adr]
         qd = qvel[idx.qvel_adr]
         yaw = frames.yaw_of(quat)
-        cmd = commands.command_observation(W_command, yaw, cfg.commands.mode)
+        cmd = commands.command_observation(
+            commands.resolve_heading(W_command, yaw, cfg.commands), yaw, cfg.commands.mode
+        )
         k = jax.random.split(key, 7)
         n = cfg.noise
 
@@ -513,7 +516,9 @@ class LocomotionEnv:
         B_g = frames.rotate_inverse(quat, jnp.array([0.0, 0.0, -1.0]))
         q, qd = qpos[idx.qpos_adr], qvel[idx.qvel_adr]
         yaw = frames.yaw_of(quat)
-        B_cmd = commands.command_observation(state.W_command, yaw, cfg.commands.mode)
+        B_cmd = commands.command_observation(
+            commands.resolve_heading(state.W_command, yaw, cfg.commands), yaw, cfg.commands.mode
+        )
         W_f_feet = robot.foot_contact_forces(model, data, idx)
         in_contact = W_f_feet[:, 2] > cfg.min_contact_force
         # hip, thigh, calf and foot origins of each leg from the measured angles, world frame

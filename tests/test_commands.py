@@ -183,7 +183,8 @@ def test_config_defaults_follow_legged_gym_and_the_paper():
     ("kwargs", "name"),
     [({"lin_vel_x": (1.0, -1.0)}, "lin_vel_x"), ({"yaw_rate": (0.0,)}, "yaw_rate"),
      ({"mode": "relative"}, "mode"), ({"resampling_time": 0.0}, "resampling_time"),
-     ({"zero_below": -0.1}, "zero_below")],
+     ({"zero_below": -0.1}, "zero_below"), ({"heading": (1.0, -1.0)}, "heading"),
+     ({"heading_gain": 0.0}, "heading_gain")],
 )
 def test_config_rejects_bad_values_naming_the_field(kwargs, name):
     with pytest.raises(ValueError, match=f"'{name}'"):
@@ -197,3 +198,52 @@ def test_wrong_shapes_name_the_argument():
         C.local_to_world_command(jnp.zeros((4, 3)), jnp.zeros(5))
     with pytest.raises(ValueError, match="'cmd'"):
         C.command_observation(jnp.zeros((4, 2)), 0.0, "local")
+
+
+# -- heading commands -------------------------------------------------------------------------
+
+HEADING = C.CommandConfig(heading=(-np.pi, np.pi))
+resolve = jax.jit(C.resolve_heading, static_argnums=2)
+
+
+@given(st.floats(-50.0, 50.0, width=32, allow_subnormal=False))
+def test_law_wrap_angle_lands_in_one_turn_and_keeps_the_direction(a):
+    w = float(C.wrap_angle(jnp.float32(a)))
+    assert -np.pi - 1e-5 <= w < np.pi + 1e-5
+    np.testing.assert_allclose([np.cos(w), np.sin(w)], [np.cos(a), np.sin(a)], atol=1e-4)
+
+
+def test_law_without_heading_commands_the_command_is_unchanged():
+    cmd = jnp.array([[0.5, -0.2, 0.7], [1.0, 0.0, -0.3]])
+    np.testing.assert_array_equal(resolve(cmd, jnp.array([0.3, -2.0]), C.PAPER_COMMANDS), cmd)
+
+
+@given(cmd_batches, hnp.arrays(np.float32, st.just(1), elements=yaw_f))
+def test_law_heading_yaw_rate_turns_the_short_way_and_is_clipped(cmd, yaw):
+    out = np.asarray(resolve(jnp.asarray(cmd), jnp.asarray(yaw), HEADING))
+    np.testing.assert_array_equal(out[:, :2], cmd[:, :2])  # the linear part is untouched
+    err = np.angle(np.exp(1j * (cmd[:, 2].astype(np.float64) - yaw.astype(np.float64))))
+    want = np.clip(0.5 * err, -1.0, 1.0)
+    np.testing.assert_allclose(out[:, 2], want, atol=1e-4)
+
+
+@given(hnp.arrays(np.float32, st.just(4), elements=yaw_f), yaw_f)
+def test_law_heading_yaw_rate_depends_only_on_the_heading_error(heading, turn):
+    """Rotating the robot and its target heading by the same angle changes nothing; facing the
+    heading gives no turn."""
+    cmd = jnp.stack([jnp.ones(4), jnp.zeros(4), jnp.asarray(heading)], -1)
+    yaw = jnp.asarray(heading) - 0.3
+    a = resolve(cmd, yaw, HEADING)
+    b = resolve(cmd.at[:, 2].add(turn), yaw + turn, HEADING)
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-4)
+    np.testing.assert_allclose(np.asarray(a[:, 2]), 0.15, atol=1e-4)
+    facing = resolve(cmd, jnp.asarray(heading), HEADING)
+    np.testing.assert_allclose(np.asarray(facing[:, 2]), 0.0, atol=1e-5)
+
+
+def test_heading_mode_samples_headings_in_its_range():
+    cfg = C.CommandConfig(heading=(-np.pi, np.pi), yaw_rate=(-1.0, 1.0))
+    cmd = np.asarray(C.sample_command(jax.random.PRNGKey(3), cfg, (4000,)))
+    assert cmd[:, 2].min() >= -np.pi and cmd[:, 2].max() <= np.pi
+    assert cmd[:, 2].std() > 1.5  # spread over the whole turn, not the yaw-rate range
+    assert cfg.low[2] == -np.pi and C.PAPER_COMMANDS.low[2] == -1.0

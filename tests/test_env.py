@@ -148,6 +148,29 @@ def test_a_robot_turning_in_place_sees_its_world_command_rotate(env, fns, start)
     assert bool(jnp.all(jnp.where(back & alive, observed[:, 0] < -0.3, True)))
 
 
+def test_heading_commands_turn_the_robot_towards_its_target_heading():
+    """With heading commands the observed yaw-rate command is 0.5 x the wrapped heading error
+    after the step (legged_gym's rule), whatever the stored third entry was before."""
+    cfg = env_lib.EnvConfig(terrain=terrain.TEST,
+                            commands=commands.CommandConfig(heading=(-np.pi, np.pi)))
+    henv = env_lib.LocomotionEnv(cfg, terrain_key=0)
+    reset_at, step = jax.jit(jax.vmap(henv.reset_at)), jax.jit(jax.vmap(henv.step))
+    n = 4
+    s = reset_at(jax.random.split(jax.random.PRNGKey(2), n), jnp.zeros(n, jnp.int32),
+                 jnp.zeros(n, jnp.int32))
+    yaw0 = frames.yaw_of(s.data.qpos[:, 3:7])
+    targets = yaw0 + jnp.array([0.8, -0.8, 3.6, -3.6])  # the last two wrap: shorter the other way
+    s = s.replace(W_command=jnp.stack([jnp.ones(n), jnp.zeros(n), targets], -1))
+    s = step(s, jnp.zeros((n, 12)))
+    yaw = frames.yaw_of(s.data.qpos[:, 3:7])
+    observed = s.obs.proprio[:, 11] / 0.25
+    err = np.angle(np.exp(1j * (np.asarray(targets, np.float64) - np.asarray(yaw, np.float64))))
+    want = np.clip(0.5 * err, -1.0, 1.0)
+    alive = np.asarray(s.termination) == 0
+    np.testing.assert_allclose(np.asarray(observed)[alive], want[alive], atol=1e-3)
+    assert want[2] < 0 < want[3]  # 3.6 rad to the left is 2.7 rad to the right
+
+
 def test_curriculum_levels_move_both_ways(env, fns, start):
     _, step = fns
     n = NUM_ROBOTS

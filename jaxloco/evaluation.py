@@ -51,6 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxloco import commands as commands_lib
+from jaxloco import frames
 from jaxloco import terrain as terrain_lib
 from jaxloco.env import EnvConfig, LocomotionEnv
 from jaxloco.networks import NetworkConfig, make_actor_critic
@@ -74,6 +75,8 @@ __all__ = [
     "run_robots",
     "summarize",
     "evaluate_policy",
+    "SWEEP_DIRECTIONS_DEG",
+    "direction_sweep",
     "write_csv",
     "read_csv",
     "markdown_tables",
@@ -390,23 +393,32 @@ def make_tasks(cfg: EvalConfig) -> Task:
     return Task(column, velocity, group, groups, columns)
 
 
-def set_commands(env: LocomotionEnv, state, velocity: jnp.ndarray):
-    """Give freshly reset robots the command ``(velocity, 0, 0)`` (world frame, facing +x).
+def set_commands(env: LocomotionEnv, state, velocity: jnp.ndarray,
+                 direction: jnp.ndarray | float = 0.0, yaw: jnp.ndarray | float = 0.0):
+    """Give freshly reset robots a linear command of ``velocity`` m/s, ``direction`` rad to the
+    left of where each one faces (default 0: straight ahead), with no yaw rate.
 
-    Writes ``W_command`` and the command entries of the first observation (the environment
-    recomputes the observation from ``W_command`` at every step after that).
+    Writes ``W_command`` (in the mode's frame) and the command entries of the first observation
+    (the environment recomputes the observation from ``W_command`` at every step after that).
 
     Args:
-      env: the evaluation environment (``spawn_yaw_range = 0``, so the yaw is 0).
+      env: the evaluation environment.
       state: batched ``EnvState`` straight from ``reset_at``, leaves ``(N, ...)``.
       velocity: ``(N,)`` m/s.
+      direction: ``(N,)`` or scalar rad, in each robot's heading frame at spawn.
+      yaw: ``(N,)`` or scalar rad, the robots' spawn headings (default 0: the evaluation
+        environment's, ``spawn_yaw_range = 0``).
 
     Returns:
       The state with the new commands.
     """
+    mode = env.config.commands.mode
     zeros = jnp.zeros_like(velocity)
-    W_command = jnp.stack([velocity, zeros, zeros], axis=-1)
-    seen = commands_lib.command_observation(W_command, zeros, env.config.commands.mode)
+    B_command = jnp.stack([velocity * jnp.cos(direction), velocity * jnp.sin(direction), zeros],
+                          axis=-1)
+    W_command = (commands_lib.local_to_world_command(B_command, yaw) if mode == "global"
+                 else B_command)
+    seen = commands_lib.command_observation(W_command, yaw, mode)
     seen = seen * jnp.asarray(env.config.obs_scales.command, jnp.float32)
     proprio = state.obs.proprio.at[:, _PROPRIO_COMMAND].set(seen)
     return state.replace(W_command=W_command, obs=state.obs._replace(proprio=proprio))
@@ -615,6 +627,93 @@ def evaluate_policy(policy: Policy | Callable[[Any], Policy], base: EnvConfig, c
         _ROLLOUTS[key] = make_rollout(env, policy.apply, num_steps)
     outcome = run_robots(_ROLLOUTS[key], policy.params, task, cfg.batch_size, cfg.seed, progress)
     return summarize(outcome, task, cfg, policy.name)
+
+
+SWEEP_DIRECTIONS_DEG = (0, 45, 90, 135, 180, 270)
+"""Command directions of :func:`direction_sweep`, degrees to the left of the robot's heading."""
+
+
+def direction_sweep(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
+                    directions_deg: Sequence[float] = SWEEP_DIRECTIONS_DEG, *,
+                    num_robots: int = 16, duration_s: float = 3.0, velocity: float = 1.0,
+                    terrain_name: str = "smooth", level: int = 0,
+                    random_heading: bool = False, seed: int = 0) -> list[dict]:
+    """How a policy walks when commanded in each direction of its own frame (a diagnostic, not
+    the paper's protocol, which commands straight ahead only).
+
+    The robots of :func:`eval_env_config` (nominal robot, no noise) spawn on one tile, facing
+    +x or, with ``random_heading``, a uniform heading, and get ``velocity`` m/s at
+    ``direction`` to the left of their heading (:func:`set_commands`); every direction uses the
+    same robot keys. Episodes that end are not followed past their end.
+
+    Args:
+      policy: a :class:`Policy` or a loader ``obs_example -> Policy``.
+      base: the run's environment config.
+      directions_deg: command directions, degrees counter-clockwise from the heading.
+      num_robots: robots per direction.
+      duration_s: s simulated.
+      velocity: m/s, the command's speed.
+      terrain_name, level: the tile.
+      random_heading: spawn headings uniform in ``[-pi, pi]`` instead of 0.
+      seed: seed of the robots' keys.
+
+    Returns:
+      One dict per direction: ``direction_deg``; ``path_m``, the mean path length of the base
+      (m); ``speed_along`` (m/s), the mean velocity along the commanded direction over the
+      second half; ``base_z`` (m, world), the mean base height over the second half;
+      ``max_abs_action``, the mean over steps and robots of the largest ``|action|``;
+      ``survival``, the fraction of robots whose episode did not end by failure.
+    """
+    cfg = EvalConfig(terrains=(terrain_name,), levels=(level,), num_robots=num_robots,
+                     duration_s=duration_s, velocity=velocity, sweep_terrain=None,
+                     batch_size=num_robots, seed=seed)
+    env, _ = _eval_env(base, cfg)
+    if random_heading:
+        env = LocomotionEnv(dataclasses.replace(env.config, spawn_yaw_range=math.pi),
+                            grid=env.grid)
+    policy = _resolve(policy, env)
+    num_steps = env.config.max_episode_steps
+    half = num_steps // 2
+    step = jax.vmap(env.step)
+
+    @jax.jit
+    def run(params, keys, direction):
+        n = keys.shape[0]
+        state = jax.vmap(env.reset_at)(keys, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
+        yaw0 = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
+        state = set_commands(env, state, jnp.full(n, velocity, jnp.float32), direction, yaw0)
+        W_unit = state.W_command[:, :2] / velocity
+        if env.config.commands.mode == "local":  # the stored command is in the spawn frame
+            W_unit = frames.yaw_to_world_xy(W_unit, yaw0)
+
+        def body(c, t):
+            state, alive = c
+            action = policy.apply(params, state.obs)
+            state = step(state, action)
+            v = state.data.qvel[:, :2]
+            late = (t >= half) & alive
+            out = (jnp.where(alive, jnp.linalg.norm(v, axis=-1) * env.config.dt, 0.0),
+                   jnp.where(late, jnp.sum(v * W_unit, axis=-1), 0.0),
+                   jnp.where(late, state.data.qpos[:, 2], 0.0), late.astype(jnp.float32),
+                   jnp.max(jnp.abs(action), axis=-1))
+            ended = (state.termination > 0) | (state.truncation > 0)
+            return (state, alive & ~ended), (out, alive & (state.termination > 0))
+
+        init = (state, jnp.ones(n, bool))
+        _, ((path, along, z, late, amax), failed) = jax.lax.scan(body, init,
+                                                                  jnp.arange(num_steps))
+        count = jnp.maximum(late.sum(), 1.0)
+        return dict(path_m=path.sum(0).mean(), speed_along=along.sum() / count,
+                    base_z=z.sum() / count, max_abs_action=amax.mean(),
+                    survival=1.0 - failed.any(0).mean())
+
+    base_key = jax.random.PRNGKey(seed)
+    keys = jax.vmap(lambda i: jax.random.fold_in(base_key, i))(jnp.arange(num_robots))
+    rows = []
+    for deg in directions_deg:
+        out = run(policy.params, keys, jnp.float32(np.deg2rad(deg)))
+        rows.append({"direction_deg": float(deg), **{k: float(v) for k, v in out.items()}})
+    return rows
 
 
 # --------------------------------------------------------------------------------------------

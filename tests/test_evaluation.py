@@ -138,6 +138,34 @@ def test_eval_env_is_the_nominal_robot_with_only_the_chosen_action_delay():
         ev.EvalConfig(action_delay_s=-0.01)
 
 
+def test_set_commands_points_the_command_in_the_robots_frame():
+    env, task = ev._eval_env(EnvConfig(), SMALL)
+    n = 3
+    state = jax.vmap(env.reset_at)(jax.random.split(jax.random.PRNGKey(0), n),
+                                   jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
+    direction = jnp.array([0.0, np.pi / 2, np.pi])
+    state = ev.set_commands(env, state, jnp.full(n, 0.5), direction)
+    seen = np.asarray(state.obs.proprio[:, 9:12]) / np.array([2.0, 2.0, 0.25])
+    want = np.stack([0.5 * np.cos(direction), 0.5 * np.sin(direction), np.zeros(n)], -1)
+    np.testing.assert_allclose(seen, want, atol=1e-5)  # facing +x: world and robot frame agree
+    np.testing.assert_allclose(np.asarray(state.W_command), want, atol=1e-5)
+
+
+def test_a_policy_that_ignores_commands_moves_the_same_whatever_the_direction():
+    """The standing policy: same robots in every direction, so the same path; its small drift
+    while settling projects with opposite signs on opposite commands."""
+    rows = ev.direction_sweep(ev.constant_policy("zero"), EnvConfig(), (0, 90, 180),
+                              num_robots=2, duration_s=1.0)
+    assert [r["direction_deg"] for r in rows] == [0.0, 90.0, 180.0]
+    ahead, left, back = rows
+    assert ahead["path_m"] == left["path_m"] == back["path_m"] < 0.3
+    np.testing.assert_allclose(ahead["speed_along"], -back["speed_along"], atol=1e-5)
+    assert abs(ahead["speed_along"]) < 0.1
+    for r in rows:
+        assert r["survival"] == 1.0 and r["max_abs_action"] == 0.0
+        assert 0.2 < r["base_z"] < 0.45  # standing on its legs
+
+
 def test_eval_grid_columns_hold_one_level_along_x():
     cfg = terrain.TEST
     cols = [("stones", 2), ("smooth", 0)]

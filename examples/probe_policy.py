@@ -1,0 +1,64 @@
+"""Probe a trained policy beyond the paper's protocol: how it walks in each command direction,
+and which commands and velocities it saw in training (its observation normaliser).
+
+    python examples/probe_policy.py policies/paper-footmap-attention
+    python examples/probe_policy.py policies/flat-mlp --random-heading --duration 3
+
+The normaliser's running means are over every observation of the run (the checkpoint's
+``TrainState.normalizer``); commands are sampled with mean 0, so a far-from-zero mean forward
+command says the robots turned their heading relative to their commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jaxloco import evaluation as ev
+from jaxloco import training
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("run", type=Path, help="a run directory or an exported policy")
+    p.add_argument("--step", type=int, default=None, help="checkpoint (default the newest)")
+    p.add_argument("--directions", nargs="+", type=float, default=list(ev.SWEEP_DIRECTIONS_DEG),
+                   help="degrees to the left of the robot's heading")
+    p.add_argument("--num-robots", type=int, default=16)
+    p.add_argument("--duration", type=float, default=3.0, help="seconds")
+    p.add_argument("--velocity", type=float, default=1.0, help="m/s")
+    p.add_argument("--random-heading", action="store_true", help="spawn at random headings")
+    args = p.parse_args(argv)
+
+    base = training.load_config(args.run).env
+    loaded = {}
+
+    def loader(obs):
+        loaded["policy"] = ev.load_policy(args.run, obs, step=args.step)
+        return loaded["policy"]
+
+    rows = ev.direction_sweep(loader, base, args.directions, num_robots=args.num_robots,
+                              duration_s=args.duration, velocity=args.velocity,
+                              random_heading=args.random_heading)
+    print(f"{args.run}: {args.num_robots} robots, {args.velocity} m/s for {args.duration} s, "
+          f"heading {'random' if args.random_heading else '0'}")
+    print("direction deg | path m | speed along m/s | base z m | mean max|action| | survival")
+    for r in rows:
+        print(f"{r['direction_deg']:13.0f} | {r['path_m']:6.2f} | {r['speed_along']:15.2f} | "
+              f"{r['base_z']:8.3f} | {r['max_abs_action']:16.2f} | {r['survival']:8.2f}")
+
+    stats = jax.tree.leaves(loaded["policy"].params.normalizer.mean)
+    proprio = np.asarray(stats[0]) if stats and np.ndim(stats[0]) == 1 else None
+    if proprio is not None and proprio.shape[0] >= 12:
+        lin, cmd = base.obs_scales.lin_vel, base.obs_scales.command
+        print(f"training means (normaliser): base velocity "
+              f"{np.round(proprio[0:2] / lin, 3)} m/s, observed command "
+              f"{np.round(proprio[9:11] / np.asarray(cmd[:2]), 3)} m/s (forward, left)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

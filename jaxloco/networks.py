@@ -140,6 +140,20 @@ class NetworkConfig:
         backend, xla elsewhere). Same parameters and results either way. XLA:CPU runs
         convolution gradients inside a ``lax.scan`` (PPO's minibatch loop) 30-300x slower than
         outside one (measured here, jax 0.10.2); the im2col form runs at full speed in a scan.
+        The ``"xla"`` form pads the output channels to a multiple of 8 with zero weights (the
+        padding is sliced off again), so cuDNN can pick its tensor-core kernels for the paper's
+        57-channel layer; the parameters and the result are unchanged.
+      attention_impl: how the single-query attention of the two attention encoders is computed:
+        ``"folded"`` (default) or ``"flax"`` (``nn.MultiHeadDotProductAttention``). Same
+        parameters (``mha/{query,key,value,out}/{kernel,bias}``, flax's shapes) and the same
+        function to float rounding: with one query, ``q_h . (W_k,h t + b_k,h) = (W_k,h q_h) . t
+        + const`` and the constant cancels in the softmax, and ``sum_t a_t (W_v,h t + b_v,h) =
+        W_v,h (sum_t a_t t) + b_v,h``; the folded form never projects the 187 tokens to keys and
+        values (8x fewer multiply-adds, no ``(N, 187, 16, 4)`` intermediates).
+      compute_dtype: ``"float32"`` (default) or ``"bfloat16"``: the dtype of the heightmap
+        encoders' convolutions and attention (parameters stay float32 and are cast; matrix
+        products accumulate in float32 on GPUs; the encoder output is cast back to float32).
+        The MLPs, the action distribution and the losses always run in float32.
     """
 
     encoder: str = "footmap_attention"
@@ -162,7 +176,11 @@ class NetworkConfig:
     transformer_mlp_ratio: int = 2
     policy_head_scale: float = 0.01
     conv_impl: str = "auto"
+    attention_impl: str = "folded"
+    compute_dtype: str = "float32"
 
+
+_DTYPES = {"float32": None, "bfloat16": jnp.bfloat16}
 
 _ACTIVATIONS: dict[str, Callable[[jnp.ndarray], jnp.ndarray]] = {
     "elu": nn.elu,
@@ -270,12 +288,16 @@ def _same_pads(size: int, k: int, stride: int) -> tuple[int, int, int]:
 
 class _Conv(nn.Module):
     """A 2-D SAME convolution with ``nn.Conv``'s parameters (``kernel (kh, kw, cin, cout)``,
-    ``bias (cout,)``), computed by XLA's convolution or by im2col + one matrix product."""
+    ``bias (cout,)``), computed by XLA's convolution or by im2col + one matrix product.
+
+    ``dtype``: the computation dtype (inputs and parameters are cast to it; ``None``: float32).
+    """
 
     features: int
     kernel_size: tuple[int, int]
     strides: int = 1
     impl: str = "auto"
+    dtype: Any = None
 
     @nn.compact
     def __call__(self, x: jnp.ndarray) -> jnp.ndarray:  # (N, H, W, C) -> (N, H', W', features)
@@ -283,15 +305,20 @@ class _Conv(nn.Module):
         cin = x.shape[-1]
         kernel = self.param("kernel", nn.initializers.lecun_normal(), (kh, kw, cin, self.features))
         bias = self.param("bias", nn.initializers.zeros, (self.features,))
+        if self.dtype is not None:
+            x, kernel, bias = (a.astype(self.dtype) for a in (x, kernel, bias))
         impl = self.impl
         if impl == "auto":
             impl = "im2col" if jax.default_backend() == "cpu" else "xla"
         s = self.strides
         if impl == "xla":
+            # zero output channels up to a multiple of 8 (tensor-core friendly), sliced off below
+            pad = -self.features % 8
+            k = jnp.pad(kernel, ((0, 0), (0, 0), (0, 0), (0, pad))) if pad else kernel
             y = jax.lax.conv_general_dilated(
-                x, kernel, (s, s), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC")
+                x, k, (s, s), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC")
             )
-            return y + bias
+            return (y[..., : self.features] if pad else y) + bias
         (oh, lo_h, hi_h), (ow, lo_w, hi_w) = (_same_pads(x.shape[1], kh, s),
                                                _same_pads(x.shape[2], kw, s))
         xp = jnp.pad(x, ((0, 0), (lo_h, hi_h), (lo_w, hi_w), (0, 0)))
@@ -301,6 +328,66 @@ class _Conv(nn.Module):
             axis=-1,
         )  # (N, oh, ow, kh * kw * cin), ordered like kernel.reshape(-1, features)
         return cols @ kernel.reshape(kh * kw * cin, self.features) + bias
+
+
+def _dense_general_init(shape: tuple[int, ...], n_in: int):
+    """flax ``DenseGeneral``'s kernel initialiser (LeCun normal on the flattened kernel)."""
+
+    def init(key, _shape=None, dtype=jnp.float32):
+        flat = (math.prod(shape[:n_in]), math.prod(shape[n_in:]))
+        return nn.initializers.lecun_normal()(key, flat, dtype).reshape(shape)
+
+    return init
+
+
+class _Projection(nn.Module):
+    """The parameters of one flax ``DenseGeneral`` projection, returned unapplied."""
+
+    kernel_shape: tuple[int, ...]
+    n_in: int
+
+    @nn.compact
+    def __call__(self) -> tuple[jnp.ndarray, jnp.ndarray]:
+        kernel = self.param("kernel", _dense_general_init(self.kernel_shape, self.n_in),
+                            self.kernel_shape)
+        bias = self.param("bias", nn.initializers.zeros, self.kernel_shape[self.n_in:])
+        return kernel, bias
+
+
+class _SingleQueryAttention(nn.Module):
+    """Multi-head attention of ONE query over ``T`` tokens, with flax MHA's parameters.
+
+    ``q_h = W_q,h x + b_q,h`` (head width ``D``), ``a_h = softmax_t(q_h . k_h,t / sqrt(D))`` with
+    ``k_h,t = W_k,h tok_t + b_k,h``, ``o_h = sum_t a_h,t (W_v,h tok_t + b_v,h)``, output ``sum_h
+    W_o,h o_h + b_o``; computed as ``u_h = W_k,h^T q_h / sqrt(D)``, ``a_h = softmax_t(u_h .
+    tok_t)`` (``q_h . b_k,h`` is the same for every token and cancels), ``o_h = W_v,h^T (sum_t
+    a_h,t tok_t) + b_v,h`` (the weights sum to 1). Parameter names and shapes are those of
+    ``nn.MultiHeadDotProductAttention(num_heads, qkv_features=d, out_features=d)``, so the two
+    forms are interchangeable on the same parameters.
+    """
+
+    num_heads: int
+    dtype: Any = None
+
+    @nn.compact
+    def __call__(self, x: jnp.ndarray, tokens: jnp.ndarray) -> jnp.ndarray:
+        # x: (N, d) query input; tokens: (N, T, d); returns (N, d)
+        d = x.shape[-1]
+        h, hd = self.num_heads, d // self.num_heads
+        wq, bq = _Projection((d, h, hd), 1, name="query")()
+        wk, _ = _Projection((d, h, hd), 1, name="key")()  # b_k cancels in the softmax
+        wv, bv = _Projection((d, h, hd), 1, name="value")()
+        wo, bo = _Projection((h, hd, d), 2, name="out")()
+        dt = self.dtype or jnp.float32
+        x, tokens, wq, bq, wk, wv, bv, wo, bo = (
+            a.astype(dt) for a in (x, tokens, wq, bq, wk, wv, bv, wo, bo))
+        q = jnp.einsum("nc,chd->nhd", x, wq) + bq                      # (N, H, D)
+        u = jnp.einsum("nhd,chd->nhc", q, wk) / jnp.sqrt(jnp.asarray(hd, dt))  # (N, H, d)
+        logits = jnp.einsum("ntc,nhc->nht", tokens, u)                 # (N, H, T)
+        weights = jax.nn.softmax(logits.astype(jnp.float32), axis=-1).astype(dt)
+        ctx = jnp.einsum("nht,ntc->nhc", weights, tokens)              # (N, H, d)
+        o = jnp.einsum("nhc,chd->nhd", ctx, wv) + bv                    # (N, H, D)
+        return jnp.einsum("nhd,hdo->no", o, wo) + bo                    # (N, d)
 
 
 class _MLP(nn.Module):
@@ -328,20 +415,25 @@ class _AttentionEncoder(nn.Module):
     def __call__(self, obs: Observation) -> jnp.ndarray:
         cfg = self.config
         act = _ACTIVATIONS[cfg.activation]
+        dt = _DTYPES[cfg.compute_dtype]
         d = cfg.d_model
         n_extra = 3 + (NUM_FEET if self.use_footmap else 0)
         k = (cfg.kernel_size, cfg.kernel_size)
         h = heights_from_scan(obs.scan_xyz, cfg)[..., None]  # (N, 17, 11, 1)
-        f = act(_Conv(cfg.cnn_channels, k, impl=cfg.conv_impl, name="conv_0")(h))
-        f = _Conv(d - n_extra, k, impl=cfg.conv_impl, name="conv_1")(f)  # (N, 17, 11, d - n_extra)
+        f = act(_Conv(cfg.cnn_channels, k, impl=cfg.conv_impl, dtype=dt, name="conv_0")(h))
+        # (N, 17, 11, d - n_extra)
+        f = _Conv(d - n_extra, k, impl=cfg.conv_impl, dtype=dt, name="conv_1")(f)
         parts = [obs.scan_xyz, f] + ([obs.footmap] if self.use_footmap else [])
-        tokens = jnp.concatenate(parts, axis=-1)
+        tokens = jnp.concatenate([p.astype(f.dtype) for p in parts], axis=-1)
         tokens = tokens.reshape(tokens.shape[0], -1, d)  # (N, 187, d)
-        query = nn.Dense(d, name="query")(obs.proprio)[:, None, :]  # (N, 1, d)
-        z = nn.MultiHeadDotProductAttention(
-            num_heads=cfg.num_heads, qkv_features=d, out_features=d, name="mha"
-        )(query, tokens, tokens)
-        return z[:, 0, :]  # (N, d)
+        query = nn.Dense(d, name="query")(obs.proprio)  # (N, d), float32
+        if cfg.attention_impl == "folded":
+            z = _SingleQueryAttention(cfg.num_heads, dtype=dt, name="mha")(query, tokens)
+        else:
+            z = nn.MultiHeadDotProductAttention(
+                num_heads=cfg.num_heads, qkv_features=d, out_features=d, dtype=dt, name="mha"
+            )(query[:, None, :], tokens, tokens)[:, 0, :]
+        return z.astype(jnp.float32)  # (N, d)
 
 
 class _CNNEncoder(nn.Module):
@@ -351,10 +443,12 @@ class _CNNEncoder(nn.Module):
     def __call__(self, obs: Observation) -> jnp.ndarray:
         cfg = self.config
         act = _ACTIVATIONS[cfg.activation]
+        dt = _DTYPES[cfg.compute_dtype]
         h = heights_from_scan(obs.scan_xyz, cfg)[..., None]
-        f = act(_Conv(cfg.cnn_channels, (5, 5), impl=cfg.conv_impl, name="conv_0")(h))
-        f = act(_Conv(2 * cfg.cnn_channels, (5, 5), 2, cfg.conv_impl, name="conv_1")(f))
-        return nn.Dense(cfg.d_model, name="linear")(f.reshape(f.shape[0], -1))
+        f = act(_Conv(cfg.cnn_channels, (5, 5), impl=cfg.conv_impl, dtype=dt, name="conv_0")(h))
+        f = act(_Conv(2 * cfg.cnn_channels, (5, 5), 2, cfg.conv_impl, dt, name="conv_1")(f))
+        f = f.reshape(f.shape[0], -1).astype(jnp.float32)
+        return nn.Dense(cfg.d_model, name="linear")(f)
 
 
 class _MLPEncoder(nn.Module):
@@ -473,11 +567,14 @@ def _check_config(cfg: NetworkConfig) -> None:
         raise ValueError(
             f"{fn}: argument 'config.encoder' is {cfg.encoder!r}; expected one of {ENCODERS}"
         )
-    if cfg.conv_impl not in ("auto", "xla", "im2col"):
-        raise ValueError(
-            f"{fn}: argument 'config.conv_impl' is {cfg.conv_impl!r}; "
-            "expected 'auto', 'xla' or 'im2col'"
-        )
+    for name, allowed in (("conv_impl", ("auto", "xla", "im2col")),
+                          ("attention_impl", ("folded", "flax")),
+                          ("compute_dtype", tuple(_DTYPES))):
+        if getattr(cfg, name) not in allowed:
+            raise ValueError(
+                f"{fn}: argument 'config.{name}' is {getattr(cfg, name)!r}; "
+                f"expected one of {allowed}"
+            )
     if cfg.activation not in _ACTIVATIONS:
         raise ValueError(
             f"{fn}: argument 'config.activation' is {cfg.activation!r}; "

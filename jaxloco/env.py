@@ -34,6 +34,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 from flax import struct
 from mujoco import mjx
@@ -114,6 +115,19 @@ class EnvConfig:
       leg_radius: m, radius of the legs for the terrain-array collision test.
       spawn_xy_range: m, spawn offset from the tile centre, uniform in ``[-r, r]^2``.
       spawn_yaw_range: rad, spawn heading uniform in ``[-r, r]`` (0: facing world +x).
+      trunk_contact_grid: ``(nx, ny)`` test points over the trunk box's underside (and its 4
+        top corners) for base contact: the base touches the terrain when any point is below it.
+        The trunk does not collide physically (``terrain_collision``), so this is the
+        termination test; 5 x 3 puts a point every 6.7 cm x 9.7 cm, so a step or stone edge
+        under the middle of the trunk is caught, not only one under a corner.
+      base_height_reference: the ground height the base-height reward measures from:
+        ``"feet"`` (default): the mean height of the feet in contact (all four feet when none
+        is), minus the foot radius, i.e. the ground the robot stands on; ``"scan_mean"``: the mean
+        of the 187 scan heights (legged_gym's formula), which over stones or pits sits far below
+        the stones and charges a near-constant penalty.
+      commands: the command sampler; by default legged_gym's heading commands (a target heading
+        uniform in ``(-pi, pi)``, yaw rate ``0.5 x`` the heading error), which keep every direction
+        of the command in the robot's frame as common as it was sampled (see RESULTS.md).
     """
 
     sim_dt: float = 0.005
@@ -126,8 +140,12 @@ class EnvConfig:
     leg_radius: float = 0.02
     spawn_xy_range: float = 0.5
     spawn_yaw_range: float = float(np.pi)
+    trunk_contact_grid: tuple[int, int] = (5, 3)
+    base_height_reference: str = "feet"
     terrain: terrain_lib.TerrainConfig = terrain_lib.TerrainConfig()
-    commands: commands.CommandConfig = commands.CommandConfig()
+    commands: commands.CommandConfig = commands.CommandConfig(
+        heading=(-float(np.pi), float(np.pi))
+    )
     rewards: rewards.RewardWeights = rewards.RewardWeights()
     randomization: randomization.RandomizationConfig = randomization.RandomizationConfig()
     robot: robot.RobotConfig = robot.RobotConfig()
@@ -143,6 +161,17 @@ class EnvConfig:
             )
         if self.substeps < 1:
             raise ValueError(f"EnvConfig: argument 'substeps' must be >= 1; got {self.substeps}")
+        if self.base_height_reference not in ("feet", "scan_mean"):
+            raise ValueError(
+                "EnvConfig: argument 'base_height_reference' must be 'feet' or 'scan_mean'; "
+                f"got {self.base_height_reference!r}"
+            )
+        nx, ny = self.trunk_contact_grid
+        if nx < 2 or ny < 2:
+            raise ValueError(
+                "EnvConfig: argument 'trunk_contact_grid' must be (nx, ny) with nx, ny >= 2; "
+                f"got {self.trunk_contact_grid!r}"
+            )
 
     @property
     def dt(self) -> float:
@@ -223,12 +252,14 @@ class _Episode(NamedTuple):
     W_start_xy: jnp.ndarray
 
 
-def _trunk_corners(half_extents) -> np.ndarray:
+def _trunk_test_points(half_extents, grid: tuple[int, int]) -> np.ndarray:
+    """``(nx * ny + 4, 3)`` m, trunk frame: a grid over the box's underside and its top corners."""
     hx, hy, hz = half_extents
-    return np.array(
-        [[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
-        np.float32,
-    )
+    nx, ny = grid
+    xs, ys = np.linspace(-hx, hx, nx), np.linspace(-hy, hy, ny)
+    bottom = [[x, y, -hz] for x in xs for y in ys]
+    top = [[sx * hx, sy * hy, hz] for sx in (-1, 1) for sy in (-1, 1)]
+    return np.array(bottom + top, np.float32)
 
 
 class LocomotionEnv:
@@ -269,12 +300,49 @@ class LocomotionEnv:
         self._scan_axes = config.footmap.axes()
         nbody = self.mj_model.nbody
         self._robot_bodies = np.arange(nbody) >= int(self.index.trunk_body)
-        self._trunk_corners = jnp.asarray(_trunk_corners(self.index.trunk_half_extents))
+        self._trunk_corners = jnp.asarray(
+            _trunk_test_points(self.index.trunk_half_extents, config.trunk_contact_grid)
+        )
+        self._foot_radius = float(self.mj_model.geom_size[int(self.index.foot_geoms[0]), 0])
         self._num_types = len(grid.type_names)
         self._num_levels = int(grid.tile_origins.shape[0])
         self._legs_collide = any(
             part in robot.TERRAIN_COLLISION[config.terrain_collision] for part in ("thigh", "knee")
         )
+
+    def without_randomization(self) -> LocomotionEnv:
+        """This environment with the nominal robot and exact observations (same terrain and
+        model arrays): ``config.randomization`` = ``NO_RANDOMIZATION``, ``config.noise`` = None.
+
+        The states of the two have the same structure, so a run can switch between them (the
+        paper's randomization stage, ``TrainConfig.randomize_from_stage``).
+
+        Returns:
+          A new ``LocomotionEnv`` sharing this one's arrays.
+        """
+        env = object.__new__(LocomotionEnv)
+        env.__dict__.update(self.__dict__)
+        env.config = dataclasses.replace(
+            self.config, randomization=randomization.NO_RANDOMIZATION, noise=None
+        )
+        return env
+
+    def random_episode_start(self, key: jax.Array, state: EnvState) -> EnvState:
+        """States whose episode clocks start at random steps in ``[0, max_episode_steps)``.
+
+        legged_gym's ``init_at_random_ep_len``: the robots' time-outs, command resamples and
+        curriculum moves are spread out instead of happening at once.
+
+        Args:
+          key: PRNG key.
+          state: a batch of states, leaves ``(B, ...)`` (e.g. from ``jax.vmap(reset)``).
+
+        Returns:
+          ``state`` with ``step_count`` uniform in ``[0, max_episode_steps)``, int32 ``(B,)``.
+        """
+        n = state.step_count.shape
+        steps = jax.random.randint(key, n, 0, self.config.max_episode_steps, jnp.int32)
+        return state.replace(step_count=steps)
 
     # ------------------------------------------------------------------ spawning
     def _sample_episode(self, key, terrain_type, terrain_level) -> _Episode:
@@ -529,12 +597,7 @@ class LocomotionEnv:
         ground_corners = terrain_lib.sample_heights(self.grid, W_corners[:, :2])
         base_contact = jnp.any(W_corners[:, 2] < ground_corners)
         tilt = jnp.arccos(jnp.clip(-B_g[2], -1.0, 1.0))
-        scan_mean = jnp.mean(
-            terrain_lib.sample_heights(
-                self.grid,
-                qpos[0:2] + frames.yaw_to_world_xy(self.scan_xy, yaw),
-            )
-        )
+        ground = self._ground_under_robot(qpos, yaw, W_feet, in_contact)
         margin = self._stability_margin(data, W_feet, W_f_feet, in_contact)
 
         # -- rewards
@@ -547,7 +610,7 @@ class LocomotionEnv:
             ang_vel_xy=rewards.ang_vel_xy(B_w),
             torques=rewards.torques(taus[-1]),
             joint_acc=rewards.joint_acc(qd, state.last_qd, cfg.dt),
-            base_height=rewards.base_height(qpos[2] - scan_mean, rc.base_height_target),
+            base_height=rewards.base_height(qpos[2] - ground, rc.base_height_target),
             action_rate=rewards.action_rate(action, state.action_history[0]),
             collisions=rewards.collisions(n_coll),
             stumble=rewards.stumble(W_f_feet),
@@ -569,7 +632,8 @@ class LocomotionEnv:
         # -- commands and pushes within the episode
         resample = (step_count % int(round(cfg.commands.resampling_time / cfg.dt))) == 0
         W_command = commands.resample_where(k_cmd, state.W_command, resample, cfg.commands)
-        push_force, push_left = self._update_push(k_push, k_pushf, state)
+        push_force, push_left, kick, kick_vel = self._update_push(k_push, k_pushf, state)
+        qvel = qvel.at[0:2].set(jnp.where(kick, kick_vel, qvel[0:2]))
 
         # -- auto-reset: the curriculum moves the level, then a fresh episode replaces this one
         distance = jnp.linalg.norm(qpos[0:2] - state.W_start_xy)
@@ -641,6 +705,14 @@ class LocomotionEnv:
             metrics=metrics,
         )
 
+    def _ground_under_robot(self, qpos, yaw, W_feet, in_contact) -> jnp.ndarray:
+        """``()`` m, the ground height the base-height reward measures from (see EnvConfig)."""
+        if self.config.base_height_reference == "scan_mean":
+            W_scan = qpos[0:2] + frames.yaw_to_world_xy(self.scan_xy, yaw)
+            return jnp.mean(terrain_lib.sample_heights(self.grid, W_scan))
+        w = jnp.where(jnp.any(in_contact), in_contact.astype(jnp.float32), 1.0)
+        return jnp.sum(w * W_feet[:, 2]) / jnp.sum(w) - self._foot_radius
+
     def _leg_collisions(self, model, data, W_links) -> jnp.ndarray:
         """Number of thighs and calves touching the terrain (the collision penalty's count)."""
         if self._legs_collide:
@@ -654,16 +726,29 @@ class LocomotionEnv:
         return jnp.sum(thigh_hit) + jnp.sum(calf_hit)
 
     def _update_push(self, k_start, k_force, state: EnvState):
+        """The push of this control step: ``(force (3,) N, steps left, start, velocity (2,))``.
+
+        Velocity pushes (legged_gym) start with probability ``dt / push_interval_s`` and set the
+        base's horizontal velocity to ``velocity`` (m/s, world frame) where ``start``; force
+        pushes hold ``force`` on the trunk for ``push_duration_s``.
+        """
         rcfg, dt = self.config.randomization, self.config.dt
-        if rcfg.push_force_n is None:
-            return jnp.zeros(3), jnp.int32(0)
         left = jnp.maximum(state.push_steps_left - 1, 0)
-        start = (left == 0) & (jax.random.uniform(k_start) < dt / rcfg.push_interval_s)
+        rate = dt / rcfg.push_interval_s
+        no_kick = (jnp.bool_(False), jnp.zeros(2, jnp.float32))
+        if rcfg.push_velocity_mps is not None and rcfg.push_force_n is None:
+            start = jax.random.uniform(k_start) < rate
+            v = rcfg.push_velocity_mps
+            kick = jax.random.uniform(k_force, (2,), minval=-v, maxval=v)
+            return jnp.zeros(3), jnp.int32(0), start, kick
+        if rcfg.push_force_n is None:
+            return jnp.zeros(3), jnp.int32(0), *no_kick
+        start = (left == 0) & (jax.random.uniform(k_start) < rate)
         f = rcfg.push_force_n
         new_force = jax.random.uniform(k_force, (3,), minval=-f, maxval=f)
         duration = jnp.int32(max(1, round(rcfg.push_duration_s / dt)))
         force = jnp.where(start, new_force, jnp.where(left > 0, state.push_force, 0.0))
-        return force, jnp.where(start, duration, left)
+        return force, jnp.where(start, duration, left), *no_kick
 
 
 _ARRAY_FIELDS = ("model", "grid", "_data0", "q_default", "scan_xy", "_scan_axes", "_trunk_corners")
@@ -682,24 +767,44 @@ def _unflatten_env(static: _Static, children) -> LocomotionEnv:
     return env
 
 
+def _fingerprint(value):
+    """A hashable value-summary of a static attribute (what the traced code reads from it)."""
+    if isinstance(value, np.ndarray):
+        return (value.shape, value.dtype.str, value.tobytes())
+    if isinstance(value, tuple):  # NamedTuples (RobotIndex) included
+        return tuple(_fingerprint(v) for v in value)
+    if isinstance(value, mujoco.MjModel):
+        # The traced code reads only sizes, qpos0 and the default friction from the MjModel;
+        # everything else travels in the mjx.Model leaf.
+        return ("MjModel", value.nq, value.nv, value.nbody, value.ngeom, value.nhfield,
+                value.qpos0.tobytes(), value.geom_friction.tobytes())
+    if isinstance(value, mjx.Model):
+        raise TypeError("an mjx.Model must be a leaf of the environment pytree, not static")
+    hash(value)  # configs are frozen dataclasses; anything unhashable fails loudly here
+    return value
+
+
 class _Static:
-    """The environment's non-array attributes, compared by identity (jit's cache key)."""
+    """The environment's non-array attributes, compared by value (jit's cache key).
+
+    Two environments built from equal configs (and grids of equal shapes) have equal static
+    parts, so jitted functions that take the environment as an argument compile once for both.
+    """
 
     def __init__(self, values: dict):
         self.values = values
+        self._key = tuple((k, _fingerprint(v)) for k, v in sorted(values.items()))
 
     def __eq__(self, other):
-        return isinstance(other, _Static) and all(
-            self.values[k] is other.values.get(k) for k in self.values
-        )
+        return isinstance(other, _Static) and self._key == other._key
 
     def __hash__(self):
-        return hash(tuple(id(v) for v in self.values.values()))
+        return hash(self._key)
 
 
 # The environment is a pytree whose leaves are the MJX model and the terrain arrays, so jitted
-# functions can take it as an argument instead of baking megabytes of heightfield into the
-# compiled program as constants.
+# functions take it as an argument instead of baking megabytes of heightfield into the compiled
+# program as constants; its static part compares by value (``_Static``).
 jax.tree_util.register_pytree_node(LocomotionEnv, _flatten_env, _unflatten_env)
 
 
@@ -717,7 +822,7 @@ def vmapped(env: LocomotionEnv):
     """Jitted ``(reset, step)`` over a leading robot axis: ``reset(keys (B,))``, ``step(s, a)``.
 
     The environment travels as an argument (a pytree), so one compilation serves every
-    environment built from the same configuration objects.
+    environment built from equal configurations.
     """
     return (
         lambda keys: _batched_reset(env, keys),

@@ -93,6 +93,7 @@ __all__ = [
     "carry_sharding",
     "make_env",
     "make_stage_ppo",
+    "stage_env",
     "init_carry",
     "make_train_iteration",
     "flatten_metrics",
@@ -130,6 +131,13 @@ class TrainConfig:
       keep_checkpoints: checkpoints kept on disk (the newest).
       log_every: iterations between console summaries and progress-bar updates (metrics are
         written to ``metrics.jsonl`` and TensorBoard every iteration).
+      randomize_from_stage: domain randomization (``env.randomization``) and observation noise
+        (``env.noise``) are on from this stage; before it the robot is nominal and its
+        observations exact. 2 (default): the paper adds noise and randomization "during the
+        fine-tuning stage"; 1: from the first iteration.
+      random_episode_start: start each robot's first episode at a random step count in
+        ``[0, episode length)`` (legged_gym's ``init_at_random_ep_len``), so that time-outs,
+        command resampling and curriculum moves do not happen to every robot at once.
     """
 
     num_envs: int = 4096
@@ -145,6 +153,8 @@ class TrainConfig:
     checkpoint_every: int = 500
     keep_checkpoints: int = 3
     log_every: int = 1
+    randomize_from_stage: int = 2
+    random_episode_start: bool = True
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "rollout_steps", "iterations", "checkpoint_every",
@@ -154,6 +164,11 @@ class TrainConfig:
                 raise ValueError(
                     f"TrainConfig: argument '{name}' must be an int > 0; got {value!r}"
                 )
+        if self.randomize_from_stage not in (1, 2):
+            raise ValueError(
+                f"TrainConfig: argument 'randomize_from_stage' must be 1 or 2; "
+                f"got {self.randomize_from_stage!r}"
+            )
         if self.stage2_iteration is not None and self.stage2_iteration < 0:
             raise ValueError(
                 f"TrainConfig: argument 'stage2_iteration' must be >= 0 or None; "
@@ -200,6 +215,7 @@ PRESETS: dict[str, TrainConfig] = {
         iterations=300,
         env=EnvConfig(terrain=terrain_lib.FLAT),
         checkpoint_every=50,
+        randomize_from_stage=1,
     ),
     # The paper: 4096 robots, the six-terrain curriculum, its PPO table, two entropy stages.
     # The paper gives no iteration counts (25 h on an RTX 4090); 15000 + the switch at 10000 are
@@ -491,6 +507,24 @@ def make_env(config: TrainConfig) -> LocomotionEnv:
     return LocomotionEnv(config.env, terrain_key=config.terrain_seed)
 
 
+def stage_env(env, config: TrainConfig, stage: int):
+    """The environment of training ``stage``: ``env`` without domain randomization and noise
+    before ``config.randomize_from_stage`` (same terrain and model), else ``env`` itself.
+
+    Args:
+      env: the full environment (:func:`make_env`); one without ``without_randomization``
+        (a test's toy environment) is used as it is in every stage.
+      config: supplies ``randomize_from_stage``.
+      stage: 1 or 2.
+
+    Returns:
+      The environment to train ``stage`` in.
+    """
+    if stage >= config.randomize_from_stage or not hasattr(env, "without_randomization"):
+        return env
+    return env.without_randomization()
+
+
 def make_stage_ppo(config: TrainConfig, stage: int = 1) -> PPO:
     """PPO of training stage 1 (``config.ppo``) or 2 (entropy ``config.stage2_entropy_coef``).
 
@@ -521,10 +555,42 @@ def _check_devices(config: TrainConfig, mesh: Mesh) -> None:
         )
 
 
-def _init_fn(env, ppo: PPO, config: TrainConfig) -> Callable[[jax.Array], TrainCarry]:
-    def init(key: jax.Array) -> TrainCarry:
+class _Opaque:
+    """Wraps an environment that is not a pytree of arrays: a pytree with no leaves whose static
+    part is the environment itself (so jitted code closes over it, compared by identity)."""
+
+    def __init__(self, env):
+        self.env = env
+
+    def __eq__(self, other):
+        return isinstance(other, _Opaque) and other.env is self.env
+
+    def __hash__(self):
+        return id(self.env)
+
+
+jax.tree_util.register_pytree_node(_Opaque, lambda o: ((), o.env), lambda env, _: _Opaque(env))
+
+
+def _unwrap(env):
+    return env.env if isinstance(env, _Opaque) else env
+
+
+def _as_argument(env):
+    """``env`` itself if it is a pytree of arrays (``LocomotionEnv``), else an ``_Opaque``."""
+    leaves = jax.tree.leaves(env)
+    if leaves and all(isinstance(x, (jax.Array, np.ndarray)) for x in leaves):
+        return env
+    return _Opaque(env)
+
+
+def _init_fn(ppo: PPO, config: TrainConfig) -> Callable[[Any, jax.Array], TrainCarry]:
+    def init(env, key: jax.Array) -> TrainCarry:
+        env = _unwrap(env)
         k_net, k_env = jax.random.split(key)
         env_state = jax.vmap(env.reset)(jax.random.split(k_env, config.num_envs))
+        if config.random_episode_start and hasattr(env, "random_episode_start"):
+            env_state = env.random_episode_start(jax.random.fold_in(k_env, 1), env_state)
         obs_example = jax.tree.map(lambda x: x[0], env_state.obs)
         return TrainCarry(
             train_state=ppo.init(k_net, obs_example),
@@ -554,9 +620,11 @@ def init_carry(env, ppo: PPO, config: TrainConfig, key: jax.Array, mesh: Mesh | 
     """
     mesh = make_mesh() if mesh is None else mesh
     _check_devices(config, mesh)
-    init = _init_fn(env, ppo, config)
-    shardings = carry_sharding(jax.eval_shape(init, key), mesh)
-    return jax.jit(init, out_shardings=shardings)(key)
+    init = _init_fn(ppo, config)
+    env = _as_argument(env)
+    shardings = carry_sharding(jax.eval_shape(init, env, key), mesh)
+    replicated = NamedSharding(mesh, P())
+    return jax.jit(init, in_shardings=(replicated, replicated), out_shardings=shardings)(env, key)
 
 
 def flatten_metrics(metrics: Any, prefix: str = "env") -> dict[str, jnp.ndarray]:
@@ -606,11 +674,11 @@ def _all_finite(tree) -> jnp.ndarray:
     return jnp.all(jnp.stack(leaves)) if leaves else jnp.bool_(True)
 
 
-def _iteration_fn(env, ppo: PPO, config: TrainConfig):
+def _iteration_fn(ppo: PPO, config: TrainConfig):
     steps = config.rollout_steps
-    step_batch = jax.vmap(env.step)
 
-    def iteration(carry: TrainCarry, key: jax.Array):
+    def iteration(env, carry: TrainCarry, key: jax.Array):
+        step_batch = jax.vmap(_unwrap(env).step)
         k_rollout, k_update = jax.random.split(key)
         ts = carry.train_state
 
@@ -698,17 +766,45 @@ def make_train_iteration(env, ppo: PPO, config: TrainConfig, mesh: Mesh | None =
     """
     mesh = make_mesh() if mesh is None else mesh
     _check_devices(config, mesh)
-    abstract = jax.eval_shape(_init_fn(env, ppo, config), jax.random.PRNGKey(0))
+    env = _as_argument(env)
+    abstract = jax.eval_shape(_init_fn(ppo, config), env, jax.random.PRNGKey(0))
     shardings = carry_sharding(abstract, mesh)
     replicated = NamedSharding(mesh, P())
     # The shardings only place the computation: jit keeps the single-device semantics, so the
     # minibatch losses stay means over samples of the whole batch (their gradients all-reduced),
     # and the permutation and action noise come from replicated keys (module docstring).
-    return jax.jit(
-        _iteration_fn(env, ppo, config),
-        in_shardings=(shardings, replicated),
+    # The environment (MJX model, terrain arrays) is an argument, not a constant of the program.
+    jitted = jax.jit(
+        _iteration_fn(ppo, config),
+        in_shardings=(replicated, shardings, replicated),
         out_shardings=(shardings, replicated),
     )
+    return _EnvBound(jitted, env)
+
+
+class _EnvBound:
+    """A jitted ``f(env, *args)`` with its environment bound: call it as ``f(*args)``."""
+
+    def __init__(self, fn, env):
+        self._fn, self._env = fn, env
+
+    def __call__(self, *args):
+        return self._fn(self._env, *args)
+
+    def _cache_size(self) -> int:
+        return self._fn._cache_size()
+
+    def lower(self, *args):
+        """``jax.jit``'s ``lower``; ``.compile()`` of the result is bound to the environment."""
+        lowered = self._fn.lower(self._env, *args)
+        env = self._env
+
+        class _Lowered:
+            def compile(self):
+                compiled = lowered.compile()
+                return lambda *a: compiled(env, *a)
+
+        return _Lowered()
 
 
 # --------------------------------------------------------------------------------------------
@@ -1017,7 +1113,7 @@ def train(
     run_key = jax.random.PRNGKey(config.seed)
     manager = checkpoint_manager(run_dir, keep=config.keep_checkpoints)
 
-    abstract = jax.eval_shape(_init_fn(env, ppos[1], config), run_key)
+    abstract = jax.eval_shape(_init_fn(ppos[1], config), _as_argument(env), run_key)
     if not resume and manager.latest_step() is not None:
         raise ValueError(
             f"train: {run_dir} already has checkpoints; pass resume=True (--resume) to continue "
@@ -1026,10 +1122,22 @@ def train(
     start = 0
     if resume and manager.latest_step() is not None:
         start = int(manager.latest_step())
-        carry, _ = _restore(manager, start, abstract, mesh)
-        _say(lead, f"resumed {run_dir} from checkpoint {start}")
+        if (run_dir / "checkpoints" / str(start) / "robots").exists():
+            carry, _ = _restore(manager, start, abstract, mesh)
+            _say(lead, f"resumed {run_dir} from checkpoint {start}")
+        else:
+            # a policy-only checkpoint (parameters, optimiser, normaliser; what a committed run
+            # keeps): fresh robots, the training state as saved
+            carry = init_carry(stage_env(env, config, _stage_of(config, start)), ppos[1], config,
+                               jax.random.fold_in(run_key, start), mesh)
+            ts, _ = restore_train_state(run_dir, ppos[1], jax.tree.map(
+                lambda x: x[0], carry.env_state.obs), start)
+            carry = carry._replace(train_state=jax.device_put(
+                ts, carry_sharding(abstract, mesh).train_state))
+            _say(lead, f"resumed {run_dir} from the policy-only checkpoint {start} "
+                       f"(training state restored, robots reset)")
     else:
-        carry = init_carry(env, ppos[1], config, run_key, mesh)
+        carry = init_carry(stage_env(env, config, 1), ppos[1], config, run_key, mesh)
 
     compile_s = 0.0
     compiled: dict[int, Any] = {}
@@ -1038,7 +1146,7 @@ def train(
         nonlocal compile_s
         if stage not in compiled:
             t0 = time.perf_counter()
-            fn = make_train_iteration(env, ppos[stage], config, mesh)
+            fn = make_train_iteration(stage_env(env, config, stage), ppos[stage], config, mesh)
             compiled[stage] = fn.lower(carry, run_key).compile()
             compile_s += time.perf_counter() - t0
         return compiled[stage]

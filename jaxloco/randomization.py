@@ -17,7 +17,8 @@ environment where they act. A range set to ``None`` turns its row off (the nomin
 | Kp, Kd          | x[0.9, 1.1] of 40, 1.0 | per robot                                         |
 | initial joints  | x[0.5, 1.5] of default | per joint, at reset                               |
 | action delay    | [0, 40] ms             | 0..8 whole 5 ms substeps, each equally likely     |
-| external force  | [-30, 30]^3 N          | on the trunk, in pushes (see ``push_*``)          |
+| external force  | [-30, 30]^3 N          | optional (``push_force_n``); by default pushes are |
+|                 |                        | legged_gym's velocity kicks (``push_velocity_mps``)|
 | heightmap drift | [-0.05, 0.05]^3 m      | every height-scan point, per episode              |
 
 MuJoCo has no restitution coefficient: a contact is a damped spring whose damping ratio ``zeta``
@@ -53,8 +54,16 @@ Range = tuple[float, float] | None
 class RandomizationConfig:
     """Ranges of the paper's domain randomization table (``None`` turns a row off).
 
-    Pushes: a push starts at a control step with probability ``dt / push_interval_s`` and holds a
-    force drawn from ``[-push_force, push_force]^3`` N for ``push_duration_s``.
+    Pushes (legged_gym's by default): a push starts at a control step with probability
+    ``dt / push_interval_s`` (one every 15 s on average, legged_gym's interval). With
+    ``push_velocity_mps`` set (default 1.0 m/s, legged_gym's ``max_push_vel_xy``) it sets the
+    base's horizontal velocity to a draw from ``[-v, v]^2`` m/s, an impulse. With
+    ``push_force_n`` set instead (the paper's table reads "external force [-30, 30]^3 N"; its
+    duration and rate are not given) it holds a force drawn from ``[-f, f]^3`` N on the trunk for
+    ``push_duration_s``: at 30 N for 1 s every 8 s this is far harsher than legged_gym's pushes
+    (up to 42 N horizontal on a 12.45 kg robot about 11 % of the time), so it is off by default.
+    When ``push_force_n`` is set it replaces the velocity pushes (runs saved before the velocity
+    pushes existed load with their force pushes).
     """
 
     friction: Range = (0.5, 1.25)
@@ -67,8 +76,9 @@ class RandomizationConfig:
     kd_scale: Range = (0.9, 1.1)
     init_joint_scale: Range = (0.5, 1.5)
     action_delay_s: Range = (0.0, 0.040)
-    push_force_n: float | None = 30.0
-    push_interval_s: float = 8.0
+    push_velocity_mps: float | None = 1.0
+    push_force_n: float | None = None
+    push_interval_s: float = 15.0
     push_duration_s: float = 1.0
     heightmap_drift_m: float | None = 0.05
 
@@ -84,6 +94,7 @@ NO_RANDOMIZATION = RandomizationConfig(
     kd_scale=None,
     init_joint_scale=None,
     action_delay_s=None,
+    push_velocity_mps=None,
     push_force_n=None,
     heightmap_drift_m=None,
 )

@@ -1076,9 +1076,10 @@ class TerrainConfig:
       proportions: per column, the weight with which robots are assigned to it (normalised). The
         paper gives none; ours favour its focus, stones.
       horizontal_scale: node spacing, m (see the module docstring's "Resolution").
-      border_size: flat border around the tiles, m. legged_gym uses 25 m; 5 m keeps the array
-        small. ``sample_heights`` clamps to the border height beyond it; put a plane at z = 0
-        under the heightfield if robots may walk farther.
+      border_size: flat border around the tiles, m (25, legged_gym's): a robot spawned on an
+        edge tile 4 m from the tile's edge cannot walk off the world in a 20 s episode at the
+        commands' top speed (1.4 m/s), and the height scan sees ground wherever a robot can be.
+        ``sample_heights`` clamps to the border height (0) beyond it.
       platform_size: flat spawn platform at each tile's centre, m (legged_gym: 3).
       pit_depth: depth of the sparse terrains' pits below the platform, m.
       base_depth: the MuJoCo heightfield's base thickness below its lowest point, m
@@ -1091,7 +1092,7 @@ class TerrainConfig:
     types: tuple[str, ...] = TRAINING_TYPES
     proportions: tuple[float, ...] = (0.1, 0.1, 0.2, 0.2, 0.15, 0.25)
     horizontal_scale: float = 0.05
-    border_size: float = 5.0
+    border_size: float = 25.0
     platform_size: float = 3.0
     pit_depth: float = 1.0
     base_depth: float = 1.0

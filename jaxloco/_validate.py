@@ -7,6 +7,7 @@ wanted.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import jax.numpy as jnp
@@ -64,3 +65,45 @@ def positive(fn: str, name: str, value: float) -> float:
     if not value > 0:
         raise ValueError(f"{fn}: argument '{name}' must be > 0; got {value!r}")
     return value
+
+
+def real(fn: str, name: str, value) -> float:
+    """``value`` as a Python float, or a TypeError naming the argument (no strings, no bools)."""
+    if isinstance(value, str | bytes | bool):
+        raise TypeError(f"{fn}: argument '{name}' must be a real number; got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise TypeError(
+            f"{fn}: argument '{name}' must be a real number (a Python float, not a traced "
+            f"array); got {type(value).__name__}"
+        ) from None
+
+
+def finite_positive(fn: str, name: str, value) -> float:
+    """Check that a Python scalar hyper-parameter is a finite real number > 0; return it as float.
+
+    Raises:
+      TypeError: ``value`` is not a real number (a string, a bool, a traced array, ...).
+      ValueError: ``value`` is <= 0, NaN or infinite.
+    """
+    v = real(fn, name, value)
+    if not (v > 0 and math.isfinite(v)):
+        raise ValueError(f"{fn}: argument '{name}' must be > 0 and finite; got {value!r}")
+    return v
+
+
+def finite_range(fn: str, name: str, value) -> tuple[float, float]:
+    """Check a ``(low, high)`` pair of finite reals with ``low <= high``; return it as floats.
+
+    Raises:
+      ValueError: not a pair, a non-real or non-finite bound, or ``low > high``.
+    """
+    want = "(low, high), two finite real numbers with low <= high"
+    try:
+        pair = tuple(real(fn, name, v) for v in value)
+    except TypeError:  # not iterable, or a non-real bound
+        raise ValueError(f"{fn}: argument '{name}' must be {want}; got {value!r}") from None
+    if len(pair) != 2 or not all(math.isfinite(v) for v in pair) or not pair[0] <= pair[1]:
+        raise ValueError(f"{fn}: argument '{name}' must be {want}; got {value!r}")
+    return pair

@@ -26,9 +26,12 @@ direction in the robot's frame as uniform as it was sampled.
 from __future__ import annotations
 
 import dataclasses
+import math
+import operator
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxloco import _validate, frames
 
@@ -66,6 +69,10 @@ class CommandConfig:
     as legged_gym does with ``heading_command = False``; ``heading`` turns on its heading mode
     (legged_gym's default), where the yaw rate follows a sampled target heading.
 
+    Every range must be two finite numbers with ``low <= high`` and every number finite;
+    otherwise construction raises ``ValueError`` (``TypeError`` for a scalar that is not a number)
+    naming the field, so a sampled command is always finite.
+
     Attributes:
       lin_vel_x: ``(low, high)`` m/s, forward velocity (world x in global mode, base x in local).
       lin_vel_y: ``(low, high)`` m/s, lateral velocity.
@@ -91,22 +98,29 @@ class CommandConfig:
     heading_gain: float = 0.5
 
     def __post_init__(self) -> None:
-        names = ("lin_vel_x", "lin_vel_y", "yaw_rate") + (("heading",) if self.heading else ())
+        fn = "CommandConfig"
+        names = ("lin_vel_x", "lin_vel_y", "yaw_rate")
+        names += ("heading",) if self.heading is not None else ()
         for name in names:
-            rng = tuple(float(v) for v in getattr(self, name))
-            if len(rng) != 2 or not rng[0] <= rng[1]:
+            # finite bounds: an infinite one would be sampled as inf (or NaN), silently
+            rng = _validate.finite_range(fn, name, getattr(self, name))
+            with np.errstate(over="ignore", invalid="ignore"):
+                span = np.float32(rng[1]) - np.float32(rng[0])
+            if not np.isfinite(span):
                 raise ValueError(
-                    f"CommandConfig: argument '{name}' must be (low, high) with low <= high; "
-                    f"got {getattr(self, name)!r}"
+                    f"{fn}: argument '{name}' must be (low, high) with high - low finite in "
+                    f"float32, in which commands are sampled; got {getattr(self, name)!r}"
                 )
             object.__setattr__(self, name, rng)
-        _check_mode("CommandConfig", self.mode)
-        _validate.positive("CommandConfig", "resampling_time", self.resampling_time)
-        if not self.zero_below >= 0:
+        _check_mode(fn, self.mode)
+        for name in ("resampling_time", "heading_gain"):
+            object.__setattr__(self, name, _validate.finite_positive(fn, name, getattr(self, name)))
+        zero_below = _validate.real(fn, "zero_below", self.zero_below)
+        if not (zero_below >= 0 and math.isfinite(zero_below)):
             raise ValueError(
-                f"CommandConfig: argument 'zero_below' must be >= 0; got {self.zero_below!r}"
+                f"{fn}: argument 'zero_below' must be >= 0 and finite; got {self.zero_below!r}"
             )
-        _validate.positive("CommandConfig", "heading_gain", self.heading_gain)
+        object.__setattr__(self, "zero_below", zero_below)
 
     @property
     def low(self) -> tuple[float, float, float]:
@@ -125,6 +139,21 @@ PAPER_COMMANDS = CommandConfig()
 """Global velocity tracking with legged_gym's ranges (the paper's training setup)."""
 
 
+def _batch_shape(fn: str, shape) -> tuple[int, ...]:
+    """``shape`` (an int or a sequence of ints, each >= 0) as a tuple, checked before tracing."""
+    try:
+        dims = (operator.index(shape),) if not hasattr(shape, "__iter__") else tuple(
+            operator.index(d) for d in shape
+        )
+    except TypeError:
+        dims = None
+    if dims is None or any(d < 0 for d in dims):
+        raise ValueError(
+            f"{fn}: argument 'shape' must be an int >= 0 or a tuple of them; got {shape!r}"
+        )
+    return dims
+
+
 def sample_command(
     key: jax.Array, config: CommandConfig = PAPER_COMMANDS, shape: int | tuple[int, ...] = ()
 ) -> jnp.ndarray:
@@ -137,19 +166,25 @@ def sample_command(
 
     Example::
 
-      >>> cmd = sample_command(jax.random.key(0), shape=(4096,))   # (4096, 3) world frame
+      >>> sample_command(jax.random.key(0), shape=(4096,)).shape   # world frame
+      (4096, 3)
 
     Args:
       key: a PRNG key; the same key gives the same commands.
-      config: ranges, mode and zeroing threshold (a Python constant).
-      shape: batch shape of the result (an int ``n`` means ``(n,)``); static under ``jit``.
+      config: ranges, mode and zeroing threshold (a Python constant; its ranges are finite,
+        ``CommandConfig`` checks them, so the samples are always finite).
+      shape: batch shape of the result (an int ``n`` means ``(n,)``; every size >= 0); static
+        under ``jit``.
 
     Returns:
       ``(*shape, 3)`` float32 ``[vx, vy, yaw_rate]`` (m/s, m/s, rad/s): world frame in
       ``"global"`` mode (``W_cmd``), base frame in ``"local"`` mode (``B_cmd``). With heading
       commands the third component is the target heading (rad, world frame) instead.
+
+    Raises:
+      ValueError: a negative or non-integer size in ``shape``.
     """
-    shape = (int(shape),) if isinstance(shape, int) else tuple(int(s) for s in shape)
+    shape = _batch_shape("sample_command", shape)
     low = jnp.asarray(config.low, jnp.float32)
     high = jnp.asarray(config.high, jnp.float32)
     u = jax.random.uniform(key, shape + (3,), jnp.float32)
@@ -217,8 +252,9 @@ def resolve_heading(
     Example::
 
       >>> cfg = CommandConfig(heading=(-jnp.pi, jnp.pi))
-      >>> resolve_heading(jnp.array([1.0, 0.0, 1.0]), 0.2, cfg)   # 0.8 rad to turn, left
-      Array([1. , 0. , 0.4], dtype=float32)
+      >>> out = resolve_heading(jnp.array([1.0, 0.0, 1.0]), 0.2, cfg)   # 0.8 rad to turn, left
+      >>> [round(x, 4) for x in out.tolist()]
+      [1.0, 0.0, 0.4]
 
     Args:
       cmd: ``(..., 3)`` the stored ``[vx, vy, yaw_rate or heading]`` (either mode's frame).
@@ -259,8 +295,9 @@ def world_to_local_command(cmd: jnp.ndarray, yaw: jnp.ndarray) -> jnp.ndarray:
 
     Example::
 
-      >>> world_to_local_command(jnp.array([1.0, 0.0, 0.3]), jnp.pi / 2)   # facing +y
-      Array([ 0. , -1. ,  0.3], dtype=float32)                             # (up to rounding)
+      >>> B_cmd = world_to_local_command(jnp.array([1.0, 0.0, 0.3]), jnp.pi / 2)   # facing +y
+      >>> [round(x, 4) + 0.0 for x in B_cmd.tolist()]   # + 0.0: -0.0 (a rounded -4e-8) prints 0.0
+      [0.0, -1.0, 0.3]
 
     Args:
       cmd: ``W_cmd``, ``(..., 3)`` world-frame ``[vx, vy, yaw_rate]`` (m/s, m/s, rad/s).

@@ -184,11 +184,63 @@ def test_config_defaults_follow_legged_gym_and_the_paper():
     [({"lin_vel_x": (1.0, -1.0)}, "lin_vel_x"), ({"yaw_rate": (0.0,)}, "yaw_rate"),
      ({"mode": "relative"}, "mode"), ({"resampling_time": 0.0}, "resampling_time"),
      ({"zero_below": -0.1}, "zero_below"), ({"heading": (1.0, -1.0)}, "heading"),
-     ({"heading_gain": 0.0}, "heading_gain")],
+     ({"heading_gain": 0.0}, "heading_gain"),
+     # review (issue 15): (0, inf) was accepted and then sampled vx = inf
+     ({"lin_vel_x": (0.0, np.inf)}, "lin_vel_x"), ({"lin_vel_y": (np.nan, 1.0)}, "lin_vel_y"),
+     ({"yaw_rate": (-np.inf, 0.0)}, "yaw_rate"), ({"heading": (-np.inf, np.inf)}, "heading"),
+     ({"lin_vel_x": (-3e38, 3e38)}, "lin_vel_x"),  # finite, but high - low overflows float32
+     ({"lin_vel_x": 0.7}, "lin_vel_x"), ({"lin_vel_x": "ab"}, "lin_vel_x"),
+     ({"heading": ()}, "heading"), ({"resampling_time": np.inf}, "resampling_time"),
+     ({"zero_below": np.inf}, "zero_below"), ({"heading_gain": np.nan}, "heading_gain")],
 )
 def test_config_rejects_bad_values_naming_the_field(kwargs, name):
-    with pytest.raises(ValueError, match=f"'{name}'"):
+    with pytest.raises(ValueError, match=f"CommandConfig: argument '{name}'.*got"):
         C.CommandConfig(**kwargs)
+
+
+def test_config_rejects_a_non_number_with_a_type_error_naming_the_field():
+    with pytest.raises(TypeError, match="CommandConfig: argument 'resampling_time'.*'10'"):
+        C.CommandConfig(resampling_time="10")
+
+
+def _usable(rng) -> bool:
+    """The reference rule: two finite bounds, low <= high, whose float32 difference is finite."""
+    lo, hi = rng
+    with np.errstate(over="ignore", invalid="ignore"):
+        return bool(np.isfinite(lo) and np.isfinite(hi) and lo <= hi
+                    and np.isfinite(np.float32(hi) - np.float32(lo)))
+
+
+@given(st.sampled_from(["lin_vel_x", "lin_vel_y", "yaw_rate", "heading"]),
+       st.tuples(st.floats(), st.floats()), st.integers(0, 2**31 - 1))
+def test_law_a_config_is_refused_or_samples_only_finite_commands(name, rng, seed):
+    """Any pair of floats (NaN, inf and huge values included) is either refused with an error
+    naming the field, or gives finite commands inside the range: never an inf sample."""
+    try:
+        config = C.CommandConfig(**{name: rng}, zero_below=0.0)
+    except ValueError as err:
+        assert f"CommandConfig: argument '{name}'" in str(err)
+        assert not _usable(rng)
+        return
+    assert _usable(rng)
+    cmd = np.asarray(C.sample_command(jax.random.key(seed), config, (64,)))
+    assert np.all(np.isfinite(cmd))
+    assert np.all(cmd >= np.float32(config.low)) and np.all(cmd <= np.float32(config.high))
+
+
+@pytest.mark.parametrize("shape", [-1, (2, -1), 2.5, (2.0,), "ab", None])
+def test_a_bad_sample_shape_is_refused_naming_the_argument(shape):
+    # review (issue 15): shape=-1 gave an MLIRError "invalid tensor dimension size"
+    with pytest.raises(ValueError, match=r"sample_command: argument 'shape' must be an int >= 0.*"
+                                         r"got"):
+        C.sample_command(jax.random.key(0), shape=shape)
+
+
+def test_sample_shape_accepts_numpy_ints_lists_and_empty_axes():
+    key = jax.random.key(0)
+    assert C.sample_command(key, shape=np.int64(3)).shape == (3, 3)
+    assert C.sample_command(key, shape=[2, 0]).shape == (2, 0, 3)
+    assert C.sample_command(key).shape == (3,)
 
 
 def test_wrong_shapes_name_the_argument():

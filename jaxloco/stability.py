@@ -29,6 +29,13 @@ Conventions:
     collinear feet, zero forces, a point on a vertex or an edge). Python-scalar
     hyper-parameters (``min_force``, ``gravity``, ...) are checked eagerly; close over them
     (``functools.partial``) rather than passing them as traced arguments.
+  * NaN in, NaN out: a NaN or +-inf in an input that takes part in a result makes that result
+    NaN (per batch element), never a plausible finite number. Taking part: the point and the
+    contacted feet of a margin (a foot out of contact is ignored), every foot and force of the
+    CoP (and so of ``cop_margin``), every input of the capture point. An infinite coordinate
+    gives NaN rather than -inf because it marks a broken state, not a far point, and
+    ``stability_reward`` would turn -inf into its finite ``-outside_penalty``. The
+    degenerate-but-legal cases above keep their finite values.
 
 Example:
   >>> import jax.numpy as jnp
@@ -153,7 +160,10 @@ def _take(x: jax.Array, idx: tuple[int, ...]) -> jax.Array:
 
 
 def _safe_sqrt(x: jax.Array) -> jax.Array:
-    """``sqrt(x)`` for ``x >= 0`` with a zero (not infinite) gradient at ``x = 0``."""
+    """``sqrt(x)`` for ``x >= 0`` with a zero (not infinite) gradient at ``x = 0``.
+
+    NaN gives 0: callers that must propagate NaN test their inputs' finiteness themselves.
+    """
     pos = x > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), 0.0)
 
@@ -166,7 +176,9 @@ def _safe_sqrt(x: jax.Array) -> jax.Array:
 def _signed_margin(p: jax.Array, feet: jax.Array, contact: jax.Array) -> jax.Array:
     """Signed distance of ``p (..., 2)`` to the hull of ``feet (..., 4, 2)`` where ``contact``.
 
-    All arguments are broadcast to one batch shape and one float dtype.
+    All arguments are broadcast to one batch shape and one float dtype. A non-finite ``p`` or
+    contacted foot gives NaN (the comparisons below are False for NaN and would otherwise pick
+    a finite branch).
 
     Method (no hull construction, no sort; 10 segments and 6 directions, vectorised):
       * Outside: the distance to the hull is the distance to its boundary, whose edges are
@@ -226,7 +238,11 @@ def _signed_margin(p: jax.Array, feet: jax.Array, contact: jax.Array) -> jax.Arr
 
     inside = jnp.any(pair_ok, axis=-1) & (g > 0) & (dist <= g + slack)
     margin = jnp.where(inside, g, 0.0 - dist)  # 0 - dist: +0.0, not -0.0, on the boundary
-    return jnp.where(any_contact, margin, jnp.asarray(NO_CONTACT_MARGIN, dtype))
+    margin = jnp.where(any_contact, margin, jnp.asarray(NO_CONTACT_MARGIN, dtype))
+    finite = jnp.all(jnp.isfinite(p), axis=-1) & jnp.all(
+        jnp.isfinite(feet).all(axis=-1) | ~contact, axis=-1
+    )
+    return jnp.where(finite, margin, jnp.asarray(jnp.nan, dtype))
 
 
 def _margin_of(fn: str, point_name: str, point_xy, feet_xy, in_contact) -> jax.Array:
@@ -260,7 +276,8 @@ def support_margin(point_xy: ArrayLike, feet_xy: ArrayLike, in_contact: ArrayLik
       collinear make the hull a point or a segment, and the result is minus the distance to it
       (0 on it, up to about 1e-7 m of rounding). No foot in contact: ``NO_CONTACT_MARGIN``.
       Gradients flow to ``point_xy`` and the contacted feet; they are finite everywhere, zero at
-      a point exactly on a foot.
+      a point exactly on a foot. NaN where ``point_xy`` or a contacted foot has a NaN or inf
+      coordinate (no contact included); a foot out of contact is ignored, NaN or not.
 
     Raises:
       ValueError: a wrong trailing shape, or batch axes that do not broadcast.
@@ -292,7 +309,8 @@ def com_margin(com_xy: ArrayLike, feet_xy: ArrayLike, in_contact: ArrayLike) -> 
       in_contact: ``(..., 4)`` bool contact mask.
 
     Returns:
-      ``(...)`` m, as ``support_margin`` (degenerate cases included).
+      ``(...)`` m, as ``support_margin`` (degenerate cases included): NaN for a NaN or inf
+      ``com_xy`` or contacted foot.
 
     Example:
       >>> import jax.numpy as jnp
@@ -319,10 +337,11 @@ def _cop(fn: str, feet_xy, normal_forces) -> tuple[jax.Array, jax.Array, jax.Arr
     f = jnp.broadcast_to(f, batch + (4,)).astype(dtype)
     w = jnp.maximum(f, 0.0)
     total = jnp.sum(w, axis=-1)
-    ok = total > _ZERO_FORCE
+    ok = total > _ZERO_FORCE  # False for a NaN total: the finiteness test below catches it
     weighted = jnp.sum(w[..., None] * feet, axis=-2) / jnp.where(ok, total, 1.0)[..., None]
     cop = jnp.where(ok[..., None], weighted, jnp.mean(feet, axis=-2))
-    return feet, f, cop
+    finite = jnp.all(jnp.isfinite(f), axis=-1) & jnp.all(jnp.isfinite(feet), axis=(-2, -1))
+    return feet, f, jnp.where(finite[..., None], cop, jnp.asarray(jnp.nan, dtype))
 
 
 def center_of_pressure(feet_xy: ArrayLike, normal_forces: ArrayLike) -> jax.Array:
@@ -339,7 +358,9 @@ def center_of_pressure(feet_xy: ArrayLike, normal_forces: ArrayLike) -> jax.Arra
       ``(..., 2)`` m, in the frame of ``feet_xy``. Negative forces are clamped at 0: the ground
       can only push, so a pull (a foot caught under an edge) carries no pressure; the CoP is
       therefore always in the convex hull of the loaded feet. A total force below 1e-6 N
-      (no load) gives the mean of the four feet, a finite point with finite gradients.
+      (no load) gives the mean of the four feet, a finite point with finite gradients. A NaN
+      or inf in any force or any foot gives ``[nan, nan]`` (an inf force is not a foot
+      carrying all the load, and a NaN one is not "no load").
 
     Example:
       >>> import jax.numpy as jnp
@@ -370,6 +391,7 @@ def cop_margin(
       below ``min_force`` still pulls it a little (at most its share of the total force times the
       distance) off the polygon it does not span. Two feet in contact (trot) give about 0, since
       the CoP lies on their segment; no foot above ``min_force`` gives ``NO_CONTACT_MARGIN``.
+      NaN where any force or foot is NaN or inf (the CoP is NaN then).
 
     Example:
       >>> import jax.numpy as jnp
@@ -410,7 +432,8 @@ def capture_point(
 
     Returns:
       ``(..., 2)`` m. A height <= 0 (CoM at or below the ground) is clamped at 0, which gives
-      ``cp = com_xy`` (the limit of ``1 / omega0 -> 0``) with zero gradient in the height.
+      ``cp = com_xy`` (the limit of ``1 / omega0 -> 0``) with zero gradient in the height. A NaN
+      or inf in any input (the height included) gives ``[nan, nan]``, not ``com_xy``.
 
     Example:
       >>> import jax.numpy as jnp
@@ -433,7 +456,10 @@ def _capture_point(fn: str, com_xy, com_vel_xy, com_height, gravity) -> jax.Arra
     v = jnp.broadcast_to(v, batch + (2,)).astype(dtype)
     z = jnp.broadcast_to(z, batch).astype(dtype)
     time_constant = _safe_sqrt(jnp.maximum(z, 0.0) / gravity)  # 1 / omega0, s
-    return c + v * time_constant[..., None]
+    cp = c + v * time_constant[..., None]
+    # _safe_sqrt maps a NaN height to 0 (cp = com_xy): test the inputs instead
+    finite = jnp.all(jnp.isfinite(c) & jnp.isfinite(v), axis=-1) & jnp.isfinite(z)
+    return jnp.where(finite[..., None], cp, jnp.asarray(jnp.nan, dtype))
 
 
 def capture_point_margin(
@@ -458,7 +484,8 @@ def capture_point_margin(
       gravity: m/s^2, Python float > 0.
 
     Returns:
-      ``(...)`` m, ``support_margin(capture_point(...), feet_xy, in_contact)``.
+      ``(...)`` m, ``support_margin(capture_point(...), feet_xy, in_contact)``: NaN for a NaN
+      or inf CoM input or contacted foot.
 
     Example:
       >>> import jax.numpy as jnp
@@ -502,6 +529,8 @@ def stability_reward(
 
     Returns:
       ``(...)``, in ``[-outside_penalty, inf)``; multiply by the reward weight (paper: 1.0).
+      A NaN margin gives NaN (the margins are NaN for non-finite input, so it reaches the
+      training loop's NaN guard instead of becoming a finite penalty).
 
     Example:
       >>> import jax.numpy as jnp

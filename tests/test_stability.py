@@ -395,6 +395,114 @@ def test_reward_defaults_and_continuity_at_the_boundary():
 
 
 # ---------------------------------------------------------------------------------------------
+# NaN in, NaN out (issue 15: NaN and inf became 0.0, the feet's mean or com_xy)
+# ---------------------------------------------------------------------------------------------
+
+# Mostly finite elements with NaN and +-inf mixed in, so that hypothesis shrinks a failure to the
+# one non-finite entry that matters.
+non_finite = st.sampled_from([math.nan, math.inf, -math.inf])
+maybe_bad = st.one_of(coords, coords, non_finite)
+feet_bad_st = hnp.arrays(np.float32, (4, 2), elements=maybe_bad)
+point_bad_st = hnp.arrays(np.float32, (2,), elements=maybe_bad)
+forces_bad_st = hnp.arrays(
+    np.float32, (4,), elements=st.one_of(st.floats(-20.0, 200.0, width=32), non_finite)
+)
+height_bad_st = hnp.arrays(np.float32, (), elements=st.one_of(st.floats(-1.0, 2.0, width=32),
+                                                              non_finite))
+
+
+def _takes_part_non_finite(point, feet, mask) -> bool:
+    """The reference rule: the point or a contacted foot holds a NaN or inf."""
+    return not (np.isfinite(point).all() and np.isfinite(feet[mask]).all())
+
+
+@given(point_bad_st, feet_bad_st, mask_st)
+def test_nan_in_nan_out_support_margin(p, feet, mask):
+    got = float(margin_jit(p, feet, mask))
+    if _takes_part_non_finite(p, feet, mask):
+        assert math.isnan(got)
+    else:  # a non-finite foot out of contact is ignored: the same value as with a finite one
+        clean = np.where(np.isfinite(feet), feet, np.float32(0.5))
+        assert got == float(margin_jit(p, clean, mask)) and math.isfinite(got)
+
+
+@given(point_bad_st, feet_bad_st, mask_st)
+def test_nan_in_nan_out_com_margin(com, feet, mask):
+    got = float(com_margin_jit(com, feet, mask))
+    assert math.isnan(got) == _takes_part_non_finite(com, feet, mask)
+
+
+@given(feet_bad_st, forces_bad_st)
+def test_nan_in_nan_out_center_of_pressure(feet, forces):
+    got = np.asarray(cop_jit(feet, forces))
+    bad = not (np.isfinite(feet).all() and np.isfinite(forces).all())
+    assert np.isnan(got).all() if bad else np.isfinite(got).all()
+
+
+@given(feet_bad_st, forces_bad_st, st.sampled_from([0.0, 1.0]))
+def test_nan_in_nan_out_cop_margin(feet, forces, min_force):
+    got = float(_cop_margin_with_threshold(min_force)(feet, forces))
+    bad = not (np.isfinite(feet).all() and np.isfinite(forces).all())
+    assert math.isnan(got) == bad
+    # ... and the reward keeps it NaN, for the training loop's NaN guard to see
+    assert math.isnan(float(stability.stability_reward(got))) == bad
+
+
+@given(point_bad_st, point_bad_st, height_bad_st, feet_bad_st, mask_st)
+def test_nan_in_nan_out_capture_point(com, vel, height, feet, mask):
+    cp = np.asarray(capture_point_jit(com, vel, height))
+    bad = not (np.isfinite(com).all() and np.isfinite(vel).all() and np.isfinite(height))
+    assert np.isnan(cp).all() if bad else np.isfinite(cp).all()
+    got = float(cp_margin_jit(com, vel, height, feet, mask))
+    assert math.isnan(got) == (bad or not np.isfinite(feet[mask]).all())
+
+
+_F = np.asarray([[0.2, -0.1], [0.2, 0.1], [-0.2, -0.1], [-0.2, 0.1]], np.float32)
+_ALL = np.ones(4, bool)
+_LOAD = np.full(4, 30.0, np.float32)
+
+
+@pytest.mark.parametrize(
+    "call",
+    [  # the review's ten cases, each of which returned a finite value
+        lambda: stability.support_margin([math.nan, 0.0], _F, _ALL),
+        lambda: stability.support_margin([0.0, 0.0], np.where([[1, 0], [0, 0], [0, 0], [0, 0]],
+                                                              np.float32(math.nan), _F), _ALL),
+        lambda: stability.support_margin([math.inf, 0.0], _F, _ALL),
+        lambda: stability.support_margin([0.0, 0.0], np.where([[0, 0], [0, 1], [0, 0], [0, 0]],
+                                                              np.float32(math.inf), _F), _ALL),
+        lambda: stability.center_of_pressure(_F, [math.nan, 30.0, 30.0, 30.0]),
+        lambda: stability.cop_margin(_F, [math.nan, 30.0, 30.0, 30.0]),
+        lambda: stability.cop_margin(np.where([[1, 0], [0, 0], [0, 0], [0, 0]],
+                                              np.float32(math.nan), _F), _LOAD),
+        lambda: stability.cop_margin(_F, [math.inf, 30.0, 30.0, 30.0]),
+        lambda: stability.com_margin([math.nan, 0.0], _F, _ALL),
+        lambda: stability.capture_point([0.0, 0.0], [0.6, 0.0], math.nan),
+    ],
+)
+def test_nan_in_nan_out_the_reviews_cases(call):
+    assert np.isnan(np.asarray(call())).all()
+
+
+@given(point_st, feet_st, mask_st, forces_st, point_st,
+       hnp.arrays(np.float32, (), elements=st.floats(-1.0, 2.0, width=32)))
+def test_finite_in_finite_out_on_every_legal_input(p, feet, mask, forces, vel, height):
+    """The NaN checks leave legal input alone: no contact, coincident feet, zero forces and a
+    height <= 0 all give finite values."""
+    for value in (margin_jit(p, feet, mask), com_margin_jit(p, feet, mask),
+                  cop_jit(feet, forces), cop_margin_jit(feet, forces),
+                  capture_point_jit(p, vel, height), cp_margin_jit(p, vel, height, feet, mask)):
+        assert np.isfinite(np.asarray(value)).all()
+
+
+def test_nan_in_one_robot_leaves_the_others_alone():
+    feet = np.broadcast_to(_F, (3, 4, 2)).copy()
+    feet[1, 2, 0] = np.nan
+    got = np.asarray(cop_margin_jit(feet, np.broadcast_to(_LOAD, (3, 4))))
+    assert np.isnan(got[1]) and got[0] == got[2] == pytest.approx(0.1, abs=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
 # batching, jit, vmap, grad
 # ---------------------------------------------------------------------------------------------
 

@@ -5,7 +5,11 @@ Conventions:
     world frame: ``W_v = R(quat) @ B_v``.
   * The yaw-aligned frame ``Y`` has the base's origin and heading but a vertical z axis: it is the
     frame the heightmap and the foot position map live in. ``W_v = Rz(yaw) @ Y_v``.
-  * Angles are in radians; every function takes any leading batch axes.
+  * Angles are in radians; every function takes any leading batch axes, broadcast between its
+    arguments (batch axes that do not broadcast raise a ValueError naming the arguments).
+  * NaN in, NaN out: a NaN in a quaternion, a vector or an angle gives NaN in the results that
+    depend on it. Values and gradients are finite for every finite input, the degenerate
+    heading of a vertical base x axis included.
 """
 
 from __future__ import annotations
@@ -54,9 +58,13 @@ def rotate(quat: jnp.ndarray, B_v: jnp.ndarray) -> jnp.ndarray:
 
     Returns:
       ``(..., 3)`` the same vectors in the world frame.
+
+    Raises:
+      ValueError: a wrong trailing shape, or batch axes that do not broadcast.
     """
     R = quat_to_rotation(quat)
     v = _validate.trailing("rotate", "B_v", B_v, (3,))
+    _validate.broadcast_batch("rotate", quat=(R, 2), B_v=(v, 1))
     return jnp.einsum("...ij,...j->...i", R, v)
 
 
@@ -71,9 +79,13 @@ def rotate_inverse(quat: jnp.ndarray, W_v: jnp.ndarray) -> jnp.ndarray:
 
     Returns:
       ``(..., 3)`` the same vectors in the base frame.
+
+    Raises:
+      ValueError: a wrong trailing shape, or batch axes that do not broadcast.
     """
     R = quat_to_rotation(quat)
     v = _validate.trailing("rotate_inverse", "W_v", W_v, (3,))
+    _validate.broadcast_batch("rotate_inverse", quat=(R, 2), W_v=(v, 1))
     return jnp.einsum("...ji,...j->...i", R, v)
 
 
@@ -84,12 +96,30 @@ def yaw_of(quat: jnp.ndarray) -> jnp.ndarray:
       quat: ``(..., 4)`` unit quaternion (w, x, y, z).
 
     Returns:
-      ``(...)`` yaw in ``(-pi, pi]`` rad. For a base whose x axis is vertical (degenerate) the
-      value is ``atan2(0, 0) = 0``.
+      ``(...)`` yaw in ``(-pi, pi]`` rad. For a base whose x axis is vertical (degenerate: the
+      squared length of its horizontal projection is below the dtype's smallest normal number,
+      about 1e-38 in float32) the value is 0 and the gradient is finite (zero). NaN for a NaN
+      quaternion.
+
+    Example:
+      >>> import jax
+      >>> import jax.numpy as jnp
+      >>> round(float(yaw_of(jnp.array([jnp.cos(0.3), 0.0, 0.0, jnp.sin(0.3)]))), 4)  # 0.6 rad
+      0.6
+      >>> vertical_x = jnp.array([0.5, 0.5, -0.5, 0.5])  # base x axis pointing up
+      >>> float(yaw_of(vertical_x)), jax.grad(yaw_of)(vertical_x).tolist()
+      (0.0, [0.0, 0.0, 0.0, 0.0])
     """
     q = _validate.trailing("yaw_of", "quat", quat, (4,))
+    q = q.astype(jnp.result_type(q, 1.0))
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    s = 2 * (w * z + x * y)  # the base x axis in the world frame, (c, s, .)
+    c = 1 - 2 * (y * y + z * z)
+    # Double where: atan2's gradient is (c, -s) / (c^2 + s^2), NaN at c = s = 0 even where the
+    # value is selected away, so the degenerate lanes get a harmless (1, 0) first.
+    vertical = c * c + s * s < jnp.finfo(q.dtype).tiny
+    yaw = jnp.arctan2(jnp.where(vertical, 0.0, s), jnp.where(vertical, 1.0, c))
+    return jnp.where(vertical, jnp.zeros_like(yaw), yaw)
 
 
 def yaw_rotation(yaw: jnp.ndarray) -> jnp.ndarray:
@@ -115,8 +145,13 @@ def world_to_yaw_xy(W_v_xy: jnp.ndarray, yaw: jnp.ndarray) -> jnp.ndarray:
 
     Returns:
       ``(..., 2)`` the same vectors in the yaw frame.
+
+    Raises:
+      ValueError: a wrong trailing shape, or batch axes that do not broadcast.
     """
     v = _validate.trailing("world_to_yaw_xy", "W_v_xy", W_v_xy, (2,))
+    yaw = jnp.asarray(yaw)
+    _validate.broadcast_batch("world_to_yaw_xy", W_v_xy=(v, 1), yaw=(yaw, 0))
     return jnp.einsum("...ji,...j->...i", yaw_rotation(yaw), v)
 
 
@@ -129,8 +164,13 @@ def yaw_to_world_xy(Y_v_xy: jnp.ndarray, yaw: jnp.ndarray) -> jnp.ndarray:
 
     Returns:
       ``(..., 2)`` the same vectors in the world frame.
+
+    Raises:
+      ValueError: a wrong trailing shape, or batch axes that do not broadcast.
     """
     v = _validate.trailing("yaw_to_world_xy", "Y_v_xy", Y_v_xy, (2,))
+    yaw = jnp.asarray(yaw)
+    _validate.broadcast_batch("yaw_to_world_xy", Y_v_xy=(v, 1), yaw=(yaw, 0))
     return jnp.einsum("...ij,...j->...i", yaw_rotation(yaw), v)
 
 
@@ -145,8 +185,15 @@ def base_to_yaw(quat: jnp.ndarray, B_v: jnp.ndarray) -> jnp.ndarray:
         ``quat[..., None, :]`` for ``(..., N, 3)`` points).
 
     Returns:
-      ``(..., 3)`` the same vectors in the yaw frame.
+      ``(..., 3)`` the same vectors in the yaw frame. For a vertical base x axis the heading is
+      0 (``yaw_of``), so the result is the world-frame vector; values and gradients stay finite.
+
+    Raises:
+      ValueError: a wrong trailing shape, or batch axes that do not broadcast.
     """
+    q = _validate.trailing("base_to_yaw", "quat", quat, (4,))
+    v = _validate.trailing("base_to_yaw", "B_v", B_v, (3,))
+    _validate.broadcast_batch("base_to_yaw", quat=(q, 1), B_v=(v, 1))
     W_v = rotate(quat, B_v)
     Y_xy = world_to_yaw_xy(W_v[..., :2], yaw_of(quat))
     return jnp.concatenate([Y_xy, W_v[..., 2:]], axis=-1)

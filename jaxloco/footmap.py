@@ -51,10 +51,14 @@ def scan_grid(
       ``(H, W, 2)`` xy coordinates, m, ``Y_`` frame, float32.
 
     Raises:
-      ValueError: a non-positive argument, or a length that is not a multiple of ``spacing``.
+      ValueError: a non-positive, NaN or infinite argument, or a length that is not a multiple
+        of ``spacing``.
+      TypeError: an argument that is not a real number (a string, a traced array, ...).
     """
-    for name, v in (("length_x", length_x), ("length_y", length_y), ("spacing", spacing)):
-        _validate.positive("scan_grid", name, v)
+    length_x, length_y, spacing = (
+        _validate.finite_positive("scan_grid", name, v)
+        for name, v in (("length_x", length_x), ("length_y", length_y), ("spacing", spacing))
+    )
     n = []
     for name, length in (("length_x", length_x), ("length_y", length_y)):
         k = round(length / spacing)
@@ -80,6 +84,9 @@ class FootMapConfig:
       length_x: m, the scan's extent along the base x axis (paper: 1.6).
       length_y: m, the scan's extent along the base y axis (paper: 1.0).
       spacing: m, distance between grid points (paper: 0.1), so ``H x W = 17 x 11``.
+
+    Every field must be a finite number > 0 and the lengths multiples of ``spacing``; otherwise
+    construction raises ``ValueError`` (``TypeError`` for a non-number) naming the field.
     """
 
     weight: float = 10.0
@@ -90,7 +97,7 @@ class FootMapConfig:
 
     def __post_init__(self) -> None:
         for name in ("weight", "sigma", "length_x", "length_y", "spacing"):
-            _validate.positive("FootMapConfig", name, getattr(self, name))
+            _validate.finite_positive("FootMapConfig", name, getattr(self, name))
         for name in ("length_x", "length_y"):
             length = getattr(self, name)
             k = round(length / self.spacing)
@@ -163,8 +170,10 @@ def foot_position_map(
 
     Example::
 
-      >>> fmap = foot_position_map(jnp.zeros((4096, 4, 2)), scan_grid())   # (4096, 17, 11, 4)
+      >>> fmap = foot_position_map(jnp.zeros((4096, 4, 2)), scan_grid())
       >>> fast = foot_position_map(jnp.zeros((4096, 4, 2)), scan_axes())   # the same values
+      >>> fmap.shape, bool(jnp.allclose(fmap, fast, rtol=1e-5))
+      ((4096, 17, 11, 4), True)
 
     Args:
       Y_feet_xy: ``(..., 4, 2)`` m, foot xy positions (FR, FL, RR, RL) in the yaw-aligned base
@@ -178,17 +187,18 @@ def foot_position_map(
     Returns:
       ``(..., H, W, 4)``, one channel per foot, values in ``[0, weight]``: exactly ``weight``
       where a foot sits on a grid point, and underflowing to ``0`` (never negative, never NaN)
-      for a foot far off the grid (beyond about ``13 sigma`` in float32). Coincident feet give
-      identical channels. Each channel depends only on its own foot.
+      for a foot far off the grid (beyond about ``13 sigma`` in float32), an infinitely far
+      one included. A NaN foot gives NaN in its own channel. Coincident feet give identical
+      channels. Each channel depends only on its own foot.
 
     Raises:
       ValueError: a wrong shape (the message names the argument), batch axes that do not
-        broadcast, or a non-positive ``weight`` or ``sigma``.
+        broadcast, or a ``weight`` or ``sigma`` that is not finite and > 0.
     """
     fn = "foot_position_map"
     feet = _validate.trailing(fn, "Y_feet_xy", Y_feet_xy, (4, 2))
-    _validate.positive(fn, "weight", weight)
-    _validate.positive(fn, "sigma", sigma)
+    weight = _validate.finite_positive(fn, "weight", weight)
+    sigma = _validate.finite_positive(fn, "sigma", sigma)
     scale = -0.5 / sigma**2
     if isinstance(grid_xy, tuple):
         if len(grid_xy) != 2:
@@ -269,7 +279,9 @@ def foot_map_from_joints(
       sigma: m, the Gaussian's standard deviation (> 0).
 
     Returns:
-      ``(..., H, W, 4)`` the foot position map, values in ``[0, weight]``.
+      ``(..., H, W, 4)`` the foot position map, values in ``[0, weight]``. A base whose x axis is
+      vertical has heading 0 (``frames.yaw_of``): the map and its gradients stay finite there.
+      NaN joint angles or quaternion give NaN.
 
     Raises:
       ValueError: a wrong shape (naming the argument) or non-broadcasting batch axes.

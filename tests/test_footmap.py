@@ -1,5 +1,8 @@
 """Laws of the scan grid and the foot position map in ``jaxloco.footmap``."""
 
+import itertools
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -249,6 +252,74 @@ def test_the_env_step_jits_without_recompiling():
     compiled = step._cache_size()  # (the cache is shared with other jits of the same function)
     step(jnp.ones((8, 12)), jnp.broadcast_to(quat, (8, 4)), GRID)
     assert step._cache_size() == compiled
+
+
+# -- gradients at every orientation (issue 15: NaN wrt quat at a vertical base x axis) --------
+
+# quaternions of +-1/2 components with the base x axis exactly vertical in float32
+_EXACT_VERTICAL = [q for q in (np.array(signs, np.float32) / 2
+                               for signs in itertools.product((1, -1), repeat=4))
+                   if q[0] * q[3] + q[1] * q[2] == 0]
+quat_st = st.one_of(
+    st.sampled_from(_EXACT_VERTICAL),
+    hnp.arrays(np.float32, (4,), elements=st.one_of(st.sampled_from([0.0, 0.5, -0.5]), unit))
+    .filter(lambda q: np.linalg.norm(q) > 1e-3)
+    .map(lambda q: (q / np.linalg.norm(q)).astype(np.float32)),
+)
+_PROJ = np.random.default_rng(0).normal(size=(17, 11, 4)).astype(np.float32)
+map_grads = jax.jit(jax.value_and_grad(
+    lambda q, quat, grid: jnp.vdot(_PROJ, F.foot_map_from_joints(q, quat, grid)), argnums=(0, 1)))
+
+
+@both_forms
+@given(joints, quat_st)
+def test_finite_gradients_at_every_orientation(grid, q, quat):
+    value, (g_q, g_quat) = map_grads(q, quat, grid)
+    assert np.isfinite(float(value))
+    assert np.isfinite(np.asarray(g_q)).all() and np.isfinite(np.asarray(g_quat)).all()
+
+
+def test_a_vertical_base_x_axis_has_a_finite_map_and_gradient():
+    # the review's case: quat (0.5, 0.5, -0.5, 0.5), the base x axis pointing up
+    quat = np.array([0.5, 0.5, -0.5, 0.5], np.float32)
+    g = jax.grad(lambda qq: F.foot_map_from_joints(jnp.zeros(12), qq, AXES).sum())(quat)
+    assert np.isfinite(np.asarray(g)).all()
+
+
+@given(hnp.arrays(np.float32, (12,), elements=st.one_of(angle, st.just(math.nan))),
+       hnp.arrays(np.float32, (4,), elements=st.one_of(unit, st.just(math.nan))))
+def test_nan_in_nan_out_foot_map_from_joints(q, quat):
+    out = np.asarray(map_from_joints(q, quat, AXES))
+    if np.isnan(q).any() or np.isnan(quat).any():
+        assert np.isnan(out).any()
+    else:
+        assert np.isfinite(out).all()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "message"),
+    [  # issue 15: inf raised an OverflowError and "1.6" a bare TypeError, neither named it
+        ({"length_x": math.inf}, ValueError, r"scan_grid: argument 'length_x' must be > 0 and "
+                                             r"finite; got inf"),
+        ({"length_y": math.nan}, ValueError, r"scan_grid: argument 'length_y' must be > 0"),
+        ({"spacing": -math.inf}, ValueError, r"scan_grid: argument 'spacing' must be > 0"),
+        ({"length_x": "1.6"}, TypeError, r"scan_grid: argument 'length_x' must be a real "
+                                         r"number; got '1.6'"),
+        ({"spacing": None}, TypeError, r"scan_grid: argument 'spacing' must be a real number"),
+    ],
+)
+def test_scan_grid_refuses_non_finite_or_non_numeric_lengths(kwargs, error, message):
+    with pytest.raises(error, match=message):
+        F.scan_grid(**kwargs)
+    with pytest.raises(error, match=message.replace("scan_grid", "scan_axes|scan_grid")):
+        F.scan_axes(**kwargs)
+
+
+def test_config_and_map_refuse_infinite_settings():
+    with pytest.raises(ValueError, match="FootMapConfig: argument 'length_x'.*finite"):
+        F.FootMapConfig(length_x=math.inf)
+    with pytest.raises(ValueError, match="foot_position_map: argument 'sigma'.*finite"):
+        F.foot_position_map(jnp.zeros((4, 2)), AXES, sigma=math.inf)
 
 
 @pytest.mark.parametrize(

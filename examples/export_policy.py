@@ -1,4 +1,5 @@
-"""Export a training run's policy: a small run directory that ``evaluate.py --run`` can read.
+"""Export a training run's policy: a small run directory that ``evaluate.py --run`` can read,
+and with ``--onnx`` the deployable policy (``jaxloco.export``).
 
 A training checkpoint holds the whole carry (every robot's ``mjx.Data`` too: tens of MB at 4096
 robots). The export keeps what a user needs to run and study the policy: ``config.json``,
@@ -6,6 +7,12 @@ robots). The export keeps what a user needs to run and study the policy: ``confi
 (parameters, optimiser state, observation normaliser).
 
     python examples/export_policy.py runs/flat policies/flat
+    python examples/export_policy.py policies/flat-mlp exported/flat-mlp --onnx --no-checkpoint
+
+``--onnx`` adds ``policy.onnx`` (observation normaliser + actor mean; inputs proprio (B, 48),
+scan_xyz (B, 17, 11, 3), footmap (B, 17, 11, 4); output action (B, 12)), ``policy.json`` (the
+observation layout, scales, action scale, default joint angles, PD gains, control rate, ...) and
+``flat_world.mjb`` (the robot on flat ground, for ``examples/play.py`` without JAX).
 """
 
 from __future__ import annotations
@@ -55,9 +62,18 @@ def main() -> None:
     p.add_argument("run_dir", type=Path)
     p.add_argument("out_dir", type=Path)
     p.add_argument("--step", type=int, default=None)
+    p.add_argument("--onnx", action="store_true", help="also write policy.onnx and policy.json")
+    p.add_argument("--no-checkpoint", action="store_true",
+                   help="skip the run-directory copy (config, metrics, checkpoint)")
     args = p.parse_args()
-    step = export(args.run_dir, args.out_dir, args.step)
-    print(f"exported {args.run_dir} step {step} -> {args.out_dir}")
+    if not args.no_checkpoint:
+        step = export(args.run_dir, args.out_dir, args.step)
+        print(f"exported {args.run_dir} step {step} -> {args.out_dir}")
+    if args.onnx:
+        from jaxloco import export as export_lib
+
+        for kind, path in export_lib.export_onnx(args.run_dir, args.out_dir, args.step).items():
+            print(f"wrote {kind}: {path}")
 
 
 if __name__ == "__main__":

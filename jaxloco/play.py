@@ -69,6 +69,7 @@ __all__ = [
     "run_headless",
     "run_viewer",
     "write_video",
+    "compare_with_mjx",
 ]
 
 FLAT_WORLD = "flat_world.mjb"
@@ -144,6 +145,12 @@ class PolicySpec:
     @classmethod
     def from_metadata(cls, meta: dict) -> PolicySpec:
         """Read the dict of ``policy.json``.
+
+        Args:
+          meta: the dict (``json.loads`` of the file, or ``jaxloco.export.policy_metadata``).
+
+        Returns:
+          The :class:`PolicySpec`.
 
         Raises:
           ValueError: ``meta`` is not a ``jaxloco-policy/1`` dict.
@@ -274,7 +281,11 @@ def load_policy(path: str | Path, step: int | None = None) -> tuple[Policy, dict
 
 
 def zero_policy() -> Policy:
-    """A policy that always outputs zeros: it stands in the default pose (a test's baseline)."""
+    """A policy that always outputs zeros: it stands in the default pose (a test's baseline).
+
+    Returns:
+      The :class:`Policy` (backend ``"constant"``).
+    """
 
     def act(proprio, scan_xyz, footmap):
         return np.zeros((proprio.shape[0], 12), np.float32)
@@ -414,6 +425,13 @@ def _name_id(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str) -> int:
 def world_index(model: mujoco.MjModel, spec: PolicySpec) -> WorldIndex:
     """Look the world's ids up by the names in ``policy.json``.
 
+    Args:
+      model: the compiled world.
+      spec: the policy's settings (joint and actuator names).
+
+    Returns:
+      The :class:`WorldIndex`.
+
     Raises:
       ValueError: a name is missing, or a robot geom shares the terrain's geom group (the scan's
         rays would hit the robot).
@@ -451,8 +469,14 @@ def world_index(model: mujoco.MjModel, spec: PolicySpec) -> WorldIndex:
 
 
 def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
-    """``(..., 4)`` unit quaternions ``(w, x, y, z)`` (base to world) -> ``(..., 3, 3)`` ``R``
-    with ``W_v = R B_v``."""
+    """Rotation matrices of unit quaternions (``jaxloco.frames.quat_to_rotation`` in numpy).
+
+    Args:
+      quat: ``(..., 4)`` unit quaternions ``(w, x, y, z)``, base to world.
+
+    Returns:
+      ``(..., 3, 3)`` float64 ``R`` with ``W_v = R B_v``.
+    """
     w, x, y, z = np.moveaxis(np.asarray(quat, np.float64), -1, 0)
     return np.stack([
         np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
@@ -462,15 +486,28 @@ def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
 
 
 def yaw_of(quat: np.ndarray) -> np.ndarray:
-    """``(..., 4)`` quaternions -> ``(...)`` rad, heading of the base's x axis in the world xy
-    plane (``jaxloco.frames.yaw_of``)."""
+    """Heading of the base's x axis in the world xy plane (``jaxloco.frames.yaw_of``).
+
+    Args:
+      quat: ``(..., 4)`` unit quaternions ``(w, x, y, z)``.
+
+    Returns:
+      ``(...)`` rad in ``(-pi, pi]``.
+    """
     w, x, y, z = np.moveaxis(np.asarray(quat, np.float64), -1, 0)
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def foot_positions(q: np.ndarray, spec: PolicySpec) -> np.ndarray:
-    """Forward kinematics: ``(..., 12)`` rad joint angles -> ``(..., 4, 3)`` m foot centres, base
-    frame (the chain of ``jaxloco.kinematics``: hip about x, thigh and calf about y)."""
+    """Forward kinematics of the legs (the chain of ``jaxloco.kinematics``, in numpy).
+
+    Args:
+      q: ``(..., 12)`` rad, joint angles FR, FL, RR, RL x (hip abduction, thigh, calf).
+      spec: supplies the legs' geometry (hips, offsets, lengths), m.
+
+    Returns:
+      ``(..., 4, 3)`` m, ``B_p_feet``: foot sphere centres in the base frame, FR, FL, RR, RL.
+    """
     q = np.asarray(q, np.float64).reshape(np.shape(q)[:-1] + (4, 3))
     a, t, c = q[..., 0], q[..., 1], q[..., 2]
     l1, l2 = spec.thigh_length, spec.calf_length
@@ -482,8 +519,15 @@ def foot_positions(q: np.ndarray, spec: PolicySpec) -> np.ndarray:
 
 
 def foot_position_map(Y_feet_xy: np.ndarray, spec: PolicySpec) -> np.ndarray:
-    """``(..., 4, 2)`` m feet in the yaw frame -> ``(..., 17, 11, 4)`` the foot position map
-    ``w exp(-|x_ij - foot|^2 / (2 sigma^2))`` on the scan grid."""
+    """The foot position map ``w exp(-|x_ij - foot|^2 / (2 sigma^2))`` on the scan grid.
+
+    Args:
+      Y_feet_xy: ``(..., 4, 2)`` m, feet FR, FL, RR, RL in the yaw frame.
+      spec: supplies the grid axes ``xs``, ``ys`` and ``w``, ``sigma``.
+
+    Returns:
+      ``(..., 17, 11, 4)`` values in ``[0, w]``.
+    """
     k = -0.5 / spec.footmap_sigma**2
     dx = spec.xs[:, None] - Y_feet_xy[..., None, :, 0]  # (..., 17, 4)
     dy = spec.ys[:, None] - Y_feet_xy[..., None, :, 1]  # (..., 11, 4)
@@ -578,8 +622,17 @@ def observe(
 
 
 def pd_torque(spec: PolicySpec, action: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-    """The PD law of ``jaxloco.robot.pd_torque`` (nominal gains): ``(12,)`` N m from the
-    ``(12,)`` action, joint angles (rad) and velocities (rad/s)."""
+    """The PD law of ``jaxloco.robot.pd_torque`` with the nominal gains, in numpy.
+
+    Args:
+      spec: supplies ``q_default``, ``action_scale``, ``kp``, ``kd``, ``torque_limits``.
+      action: ``(12,)`` the (clipped) policy action.
+      q: ``(12,)`` rad, measured joint angles.
+      qd: ``(12,)`` rad/s, measured joint velocities.
+
+    Returns:
+      ``(12,)`` N m, clipped to the torque limits.
+    """
     tau = spec.kp * (spec.q_default + spec.action_scale * action - q) - spec.kd * qd
     return np.clip(tau, -spec.torque_limits, spec.torque_limits)
 
@@ -588,6 +641,11 @@ def fall_state(
     model: mujoco.MjModel, data: mujoco.MjData, index: WorldIndex, spec: PolicySpec
 ) -> str | None:
     """Whether the robot has fallen, and why.
+
+    Args:
+      model, data: the world (after a step or ``mj_forward``).
+      index: the world's :class:`WorldIndex`.
+      spec: supplies ``max_tilt``.
 
     Returns:
       ``None`` (standing), ``"trunk"`` (a corner of the trunk box below the terrain: the
@@ -625,9 +683,15 @@ def reset_data(
     model: mujoco.MjModel, data: mujoco.MjData, index: WorldIndex, spec: PolicySpec,
     W_spawn: np.ndarray, yaw: float = 0.0, qpos: np.ndarray | None = None,
 ) -> None:
-    """Put a robot at its spawn pose: base at ``W_spawn + (0, 0, start_height)``, heading ``yaw``
-    rad, joints at the default angles, at rest (the evaluation's spawn); or at ``qpos``
-    ``(nq,)`` if given. Runs ``mj_forward``."""
+    """Put a robot at its spawn pose, at rest, and run ``mj_forward``.
+
+    Args:
+      model, data: the world and the robot's ``MjData`` (reset).
+      index, spec: the world's ids and the policy's settings.
+      W_spawn: ``(3,)`` m, the ground point to spawn above (base at ``+ start_height``).
+      yaw: rad, the heading (the evaluation's: 0, facing +x).
+      qpos: ``(nq,)`` a whole ``qpos`` to use instead (then ``W_spawn`` and ``yaw`` are unused).
+    """
     mujoco.mj_resetData(model, data)
     if qpos is None:
         qpos = model.qpos0.copy()
@@ -796,6 +860,11 @@ def run_viewer(policy: Policy, meta: dict, model: mujoco.MjModel, W_spawn: np.nd
     left / right arrow: yaw rate +-0.1 rad/s; end: stop. The command is in the robot's frame
     (it is turned into the world frame each step for a global-mode policy, as a joystick would).
     A fallen robot is put back at the spawn point. Close the window to quit.
+
+    Args:
+      policy, meta: from :func:`load_policy`.
+      model, W_spawn: from :func:`load_world`.
+      command: ``(3,)`` the starting command, robot frame (m/s, m/s, rad/s).
     """
     import mujoco.viewer
 
@@ -841,7 +910,12 @@ def run_viewer(policy: Policy, meta: dict, model: mujoco.MjModel, W_spawn: np.nd
 
 
 def write_video(frames: list[np.ndarray], path: str | Path, fps: float) -> None:
-    """Write RGB frames ``(H, W, 3)`` uint8 as a GIF (Pillow) or an MP4 (needs ``imageio``).
+    """Write RGB frames as a GIF (Pillow) or an MP4 (needs ``imageio``).
+
+    Args:
+      frames: ``(H, W, 3)`` uint8 images.
+      path: ``.gif`` or ``.mp4`` file.
+      fps: frames per second.
 
     Raises:
       ValueError: ``path`` ends in neither ``.gif`` nor ``.mp4``, or there are no frames.
@@ -862,3 +936,102 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: float) -> None:
         imageio.mimwrite(path, frames, fps=fps)
     else:
         raise ValueError(f"write_video: argument 'path' is {str(path)!r}; expected a .gif or .mp4")
+
+
+# --------------------------------------------------------------------------------------------
+# Sim-to-sim: the same robots in MJX and in C MuJoCo
+# --------------------------------------------------------------------------------------------
+
+
+def compare_with_mjx(
+    run_dir: str | Path,
+    c_policy: Policy | None = None,
+    *,
+    terrain: str = "flat",
+    level: int = 0,
+    num_robots: int = 32,
+    duration_s: float = 20.0,
+    velocity: float = 1.0,
+    success_distance: float = 4.0,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Success of one policy on the same robots in MJX (the evaluation protocol) and C MuJoCo.
+
+    MJX: ``jaxloco.evaluation``'s rollout of ``num_robots`` robots on the evaluation grid's
+    ``(terrain, level)`` column (success: never terminated and more than ``success_distance`` m
+    from the start). C MuJoCo: the same compiled ``MjModel`` (``env.mj_model``, the model MJX
+    was put from), each robot started from the ``qpos`` MJX's ``reset_at`` gave it, with the
+    same stored command, stepped by :class:`Simulation` (success: never fell, see
+    :func:`fall_state`, and the same distance). Uses JAX.
+
+    Args:
+      run_dir: the training run (its checkpoint drives MJX, and C MuJoCo unless ``c_policy``).
+      c_policy: the policy for C MuJoCo (e.g. the ONNX export); default the run's, via JAX.
+      terrain, level: the evaluation tile.
+      num_robots, duration_s, velocity, success_distance, seed: the protocol's settings.
+
+    Returns:
+      ``{"mjx": {...}, "mujoco": {...}, ...}``: per engine ``success`` (fraction), ``fell``
+      (fraction), mean ``distance_m``; for C MuJoCo also the fall reasons; the wall time of each.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from jaxloco import evaluation as ev
+    from jaxloco import export, training
+    from jaxloco.env import LocomotionEnv
+
+    base = training.load_config(run_dir).env
+    cfg = ev.EvalConfig(terrains=(terrain,), levels=(level,), num_robots=num_robots,
+                        duration_s=duration_s, velocity=velocity, sweep_terrain=None,
+                        batch_size=num_robots, seed=seed, success_distance=success_distance)
+    env_cfg = ev.eval_env_config(base, cfg)
+    task = ev.make_tasks(cfg)
+    rows = max(1, math.ceil((cfg.terrain.tile_size / 2 + env_cfg.spawn_xy_range
+                             + 1.25 * velocity * duration_s) / cfg.terrain.tile_size))
+    grid = ev.build_eval_grid(jax.random.PRNGKey(cfg.terrain_seed), cfg.terrain, task.columns,
+                              rows)
+    env = LocomotionEnv(env_cfg, grid=grid)
+    policy = ev.load_policy(run_dir, jax.jit(env.reset)(jax.random.PRNGKey(0)).obs)
+
+    t0 = time.perf_counter()
+    rollout = ev.make_rollout(env, policy.apply, env_cfg.max_episode_steps)
+    out = ev.run_robots(rollout, policy.params, task, num_robots, seed)
+    mjx_wall = time.perf_counter() - t0
+    mjx_ok = ~out.terminated & ~out.base_contact & (out.distance > success_distance)
+
+    # the robots of run_robots: key fold_in(PRNGKey(seed), i), column task.column[i], row 0
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(seed), i))(
+        jnp.arange(num_robots))
+    col = jnp.asarray(task.column)
+    state = jax.vmap(env.reset_at)(keys, col, jnp.zeros_like(col))
+    state = ev.set_commands(env, state, jnp.asarray(task.velocity))
+    qpos0 = np.asarray(state.data.qpos, np.float64)
+    W_cmd = np.asarray(state.W_command, np.float64)
+
+    if c_policy is None:
+        c_policy, meta = load_policy(run_dir)
+    else:
+        meta = export.policy_metadata(training.load_config(run_dir))
+    spec = PolicySpec.from_metadata(meta)
+    t0 = time.perf_counter()
+    sim = Simulation(c_policy, spec, env.mj_model, qpos0, W_cmd)
+    for _ in range(env_cfg.max_episode_steps):
+        sim.step()
+    mj_wall = time.perf_counter() - t0
+    res = sim.results()
+    dist = np.array([r["distance_m"] for r in res])
+    fell = np.array([r["fell"] for r in res])
+    reasons: dict[str, int] = {}
+    for r in res:
+        if r["fell"]:
+            reasons[r["fell_reason"]] = reasons.get(r["fell_reason"], 0) + 1
+    return {
+        "run": str(run_dir), "terrain": terrain, "level": level, "num_robots": num_robots,
+        "duration_s": duration_s, "velocity": velocity, "c_policy_backend": c_policy.backend,
+        "mjx": {"success": float(mjx_ok.mean()), "fell": float(out.terminated.mean()),
+                "distance_m": float(out.distance.mean()), "wall_s": mjx_wall},
+        "mujoco": {"success": float(np.mean(~fell & (dist > success_distance))),
+                   "fell": float(fell.mean()), "distance_m": float(dist.mean()),
+                   "fall_reasons": reasons, "wall_s": mj_wall},
+    }

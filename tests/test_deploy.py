@@ -1,0 +1,164 @@
+"""Deployment: the ONNX export agrees with JAX, the numpy observation agrees with the environment's,
+and the committed flat policy walks in C MuJoCo (``jaxloco.export``, ``jaxloco.play``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+pytest.importorskip("jax2onnx")
+
+from jaxloco import export, play, training  # noqa: E402
+from jaxloco import terrain as terrain_lib  # noqa: E402
+from jaxloco.env import LocomotionEnv  # noqa: E402
+from jaxloco.randomization import NO_RANDOMIZATION  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+FLAT = ROOT / "policies" / "flat-mlp"
+ATTENTION = ROOT / "policies" / "paper-footmap-attention"
+
+
+@pytest.fixture(scope="module")
+def flat_export(tmp_path_factory) -> Path:
+    """``policies/flat-mlp`` exported (ONNX, JSON and the flat world) once for the module."""
+    out = tmp_path_factory.mktemp("flat-mlp")
+    export.export_onnx(FLAT, out)
+    return out
+
+
+def _walk_observations(meta: dict, policy: play.Policy, steps: int = 30):
+    """Observations of a robot walking on flat ground in C MuJoCo: ``(steps, ...)`` each."""
+    model, spawn = play.build_world_model(meta, "flat", 0, length_m=8.0)
+    spec = play.PolicySpec.from_metadata(meta)
+    index = play.world_index(model, spec)
+    d = __import__("mujoco").MjData(model)
+    play.reset_data(model, d, index, spec, spawn)
+    sim = play.Simulation(policy, spec, model, d.qpos[None].copy(), np.array([[1.0, 0.0, 0.0]]))
+    obs = []
+    for _ in range(steps):
+        obs.append(sim.observations())
+        sim.step()
+    return [np.concatenate(x) for x in zip(*obs, strict=True)]
+
+
+def _random_observations(n: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    proprio = rng.normal(size=(n, 48)).astype(np.float32)
+    scan = np.concatenate([rng.uniform(-0.8, 0.8, (n, 17, 11, 2)),
+                           rng.uniform(-0.6, 0.0, (n, 17, 11, 1))], -1).astype(np.float32)
+    fmap = rng.uniform(0.0, 10.0, (n, 17, 11, 4)).astype(np.float32)
+    return proprio, scan, fmap
+
+
+@pytest.mark.parametrize("run", [FLAT, ATTENTION], ids=["mlp", "footmap_attention"])
+def test_onnx_equals_jax_policy(run, tmp_path):
+    fn, config, _ = export.load_deterministic_policy(run)
+    jax_policy = jax.jit(fn)
+    onnx_policy = play._onnx_policy(export.to_onnx(jax_policy, tmp_path / "policy.onnx"))
+    # real observations: the ONNX policy walking in C MuJoCo; random ones beside them
+    real = _walk_observations(export.policy_metadata(config), onnx_policy, steps=30)
+    both = [np.concatenate(x) for x in zip(_random_observations(30), real, strict=True)]
+    want = np.asarray(jax_policy(*both))  # one batch: one compilation
+    got = onnx_policy.act(*both)
+    assert got.shape == want.shape == (60, 12)
+    for rows in (slice(0, 30), slice(30, 60)):  # random, real
+        assert np.abs(want[rows]).max() > 0.1  # a real policy output, not all zeros
+        np.testing.assert_allclose(got[rows], want[rows], atol=1e-5, rtol=0)
+
+
+def test_metadata_describes_the_observation(flat_export):
+    meta = json.loads((flat_export / "policy.json").read_text())
+    layout = meta["inputs"]["proprio"]["layout"]
+    assert [b["start"] for b in layout[1:]] == [b["stop"] for b in layout[:-1]]
+    assert layout[-1]["stop"] == meta["inputs"]["proprio"]["shape"][1] == 48
+    assert meta["joint_names"][:3] == ["FR_hip_joint", "FR_thigh_joint", "FR_calf_joint"]
+    assert meta["control_hz"] == pytest.approx(50.0)
+    assert len(meta["scan_grid"]["xs"]) == 17 and len(meta["scan_grid"]["ys"]) == 11
+    assert (meta["kp"], meta["kd"], meta["action_scale"]) == (40.0, 1.0, 0.25)
+
+
+def test_numpy_observation_equals_the_environments():
+    """``play.observe`` from ``MjData`` against ``LocomotionEnv._observe`` on rough ground, at a
+    tilted, moving state: proprio and foot map to float32 rounding; the ray-cast scan equals the
+    grid sampled on MuJoCo's triangles (the environment interpolates bilinearly)."""
+    import mujoco
+
+    config = training.load_config(ATTENTION)
+    tcfg = dataclasses.replace(terrain_lib.TEST, types=("rough",), proportions=(1.0,))
+    env = LocomotionEnv(dataclasses.replace(config.env, noise=None, terrain=tcfg,
+                                            randomization=NO_RANDOMIZATION))
+    state = jax.jit(env.reset_at)(jax.random.PRNGKey(3), 0, 2)
+    rng = np.random.default_rng(0)
+    qpos = np.asarray(state.data.qpos, np.float64).copy()
+    qpos[7:] += rng.normal(0, 0.3, 12)
+    quat = rng.normal(size=4) + np.array([3.0, 0, 0, 0])
+    qpos[3:7] = quat / np.linalg.norm(quat)
+    qvel = rng.normal(size=env.mj_model.nv)
+    cmd, last = np.array([0.7, -0.3, 0.4]), rng.normal(size=12)
+    f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    want = env._observe(jax.random.PRNGKey(0), f32(qpos), f32(qvel), f32(cmd), f32(last),
+                        state.params, jnp.zeros(3), jnp.zeros(4))
+    data = mujoco.MjData(env.mj_model)
+    data.qpos[:], data.qvel[:] = qpos, qvel
+    mujoco.mj_forward(env.mj_model, data)
+    spec = play.PolicySpec.from_metadata(export.policy_metadata(config))
+    proprio, scan, fmap = play.observe(spec, play.world_index(env.mj_model, spec), env.mj_model,
+                                       data, cmd, last)
+    np.testing.assert_allclose(proprio, want.proprio, atol=1e-5)
+    np.testing.assert_allclose(fmap, want.footmap, atol=1e-5)
+    assert fmap.max() > 1.0  # feet are on the grid
+    tri = terrain_lib.height_scan(env.grid, f32(qpos[:3]), play.yaw_of(qpos[3:7]), env.scan_xy,
+                                  method="triangle")
+    np.testing.assert_allclose(scan, tri, atol=1e-5)
+    assert np.ptp(scan[..., 2]) > 0.02  # rough ground: the check sees terrain, not a plane
+
+
+def test_flat_policy_walks_in_c_mujoco(tmp_path):
+    out = tmp_path / "walk.json"
+    subprocess.run([sys.executable, str(ROOT / "examples" / "play.py"), str(FLAT), "--headless",
+                    "--duration", "5", "--json", str(out)], check=True, cwd=ROOT,
+                   capture_output=True)
+    result = json.loads(out.read_text())
+    assert result["backend"] == "jax"
+    assert not result["fell"]
+    assert result["distance_m"] >= 3.0
+    assert result["seconds"] == pytest.approx(5.0)
+
+
+def test_zero_policy_does_not_walk():
+    meta = export.policy_metadata(training.load_config(FLAT))
+    model, spawn = play.build_world_model(meta, "flat", 0, length_m=8.0)
+    result = play.run_headless(play.zero_policy(), meta, model, spawn, (1.0, 0.0, 0.0), 5.0)
+    assert result["distance_m"] < 0.5
+    assert not result["fell"]
+
+
+def test_onnx_play_needs_no_jax(flat_export, tmp_path):
+    out = tmp_path / "walk.json"
+    block = "import sys\nfor m in ('jax', 'jaxlib', 'flax', 'optax'): sys.modules[m] = None\n"
+    code = block + (
+        "import runpy\n"
+        f"sys.argv = ['play.py', {str(flat_export / 'policy.onnx')!r}, '--headless',"
+        f" '--duration', '4', '--json', {str(out)!r}]\n"
+        "runpy.run_path('examples/play.py', run_name='__main__')\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, capture_output=True)
+    result = json.loads(out.read_text())
+    assert result["backend"] == "onnx"
+    assert not result["fell"] and result["distance_m"] >= 2.4
+
+
+def test_bad_policy_path_names_the_argument(tmp_path):
+    with pytest.raises(FileNotFoundError, match="argument 'path'"):
+        play.load_policy(tmp_path / "nothing-here")
+    with pytest.raises(ValueError, match="argument 'meta'"):
+        play.PolicySpec.from_metadata({"format": "something else"})

@@ -1,12 +1,14 @@
 """jaxloco: pure-JAX locomotion primitives for quadrupeds and an MJX training loop.
 
 The primitive modules (``frames``, ``stability``, ``commands``, ``kinematics``, ``footmap``,
-``terrain``) need only jax; import them directly, e.g. ``from jaxloco.stability import cop_margin``.
+``terrain``) and ``distributions`` need only jax; import them directly, e.g.
+``from jaxloco.stability import cop_margin``.
 """
 
 __all__ = [
     "commands",
     "curriculum",
+    "distributions",
     "env",
     "evaluation",
     "footmap",

@@ -63,7 +63,7 @@ import optax
 
 from jaxloco import _validate
 from jaxloco import normalization as norm
-from jaxloco.networks import gaussian_entropy, gaussian_kl, gaussian_log_prob, gaussian_sample
+from jaxloco.distributions import gaussian_entropy, gaussian_kl, gaussian_log_prob, gaussian_sample
 from jaxloco.observation import Observation
 
 __all__ = [

@@ -109,6 +109,7 @@ same tiles as the training grid built from the same key.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import zlib
@@ -121,7 +122,6 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
 from jaxloco import _validate
 from jaxloco.curriculum import update_levels
@@ -1162,9 +1162,18 @@ TEST = TerrainConfig(
 # ---------------------------------------------------------------------------------------------
 
 
-@struct.dataclass
+def _static(**kwargs):
+    """A dataclass field that ``jax.tree_util.register_dataclass`` treats as static (aux data)."""
+    return dataclasses.field(metadata={"static": True}, **kwargs)
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
 class TerrainGrid:
     """Tiled sub-terrains in one height array, a pytree an environment can carry.
+
+    A frozen dataclass registered as a pytree (the four arrays are its leaves, the rest is static);
+    ``grid.replace(heights=...)`` returns a modified copy.
 
     Attributes:
       heights: ``(Nx, Ny)`` world heights, m; ``heights[i, j]`` is at world
@@ -1185,12 +1194,23 @@ class TerrainGrid:
     origin_xy: jax.Array
     tile_origins: jax.Array
     type_weights: jax.Array
-    horizontal_scale: float = struct.field(pytree_node=False)
-    tile_size: float = struct.field(pytree_node=False)
-    border_size: float = struct.field(pytree_node=False)
-    type_names: tuple[str, ...] = struct.field(pytree_node=False)
-    levels: tuple[int, ...] = struct.field(pytree_node=False)
-    num_levels: int = struct.field(pytree_node=False)
+    horizontal_scale: float = _static()
+    tile_size: float = _static()
+    border_size: float = _static()
+    type_names: tuple[str, ...] = _static()
+    levels: tuple[int, ...] = _static()
+    num_levels: int = _static()
+
+    def replace(self, **changes) -> TerrainGrid:
+        """A copy with the given fields replaced (``dataclasses.replace``).
+
+        Args:
+          **changes: new values of fields, by name.
+
+        Returns:
+          A new ``TerrainGrid``.
+        """
+        return dataclasses.replace(self, **changes)
 
 
 def _name_id(name: str) -> int:

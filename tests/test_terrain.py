@@ -6,6 +6,7 @@ Most tests read one module-wide grid of every terrain at difficulties 0, 0.5 and
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import hypothesis.extra.numpy as hnp
@@ -429,6 +430,23 @@ def test_scan_jit_does_not_recompile():
     f(ROT_GRID, jnp.zeros((4, 3)), jnp.zeros(4), SCAN)
     f(ROT_GRID, jnp.ones((4, 3)), jnp.ones(4), SCAN)
     assert f._cache_size() == 1
+
+
+def test_grid_is_a_pytree_of_its_arrays_with_static_metadata():
+    # The four arrays are the leaves; the geometry is static (part of the treedef), so a jitted
+    # function retraces for another scale but not for other heights.
+    leaves, treedef = jax.tree.flatten(ROT_GRID)
+    assert [x.shape for x in leaves] == [ROT.shape, (2,), (1, 1, 3), (1,)]
+    back = jax.tree.unflatten(treedef, leaves)
+    assert back.horizontal_scale == 0.1 and back.type_names == ROT_GRID.type_names
+    other = ROT_GRID.replace(heights=ROT_GRID.heights + 1.0)
+    assert jax.tree.structure(other) == treedef
+    np.testing.assert_allclose(other.heights, np.asarray(ROT_GRID.heights) + 1.0)
+    assert jax.tree.structure(ROT_GRID.replace(horizontal_scale=0.2)) != treedef
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        ROT_GRID.heights = None
+    shifted = jax.jit(lambda g: g.replace(origin_xy=g.origin_xy + 1.0))(ROT_GRID)
+    np.testing.assert_allclose(shifted.origin_xy, [1.3, -0.7], atol=1e-6)
 
 
 def test_scan_rejects_bad_shapes():

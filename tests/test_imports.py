@@ -1,0 +1,68 @@
+"""Import hygiene: the primitives need only jax and PPO needs no flax.
+
+Each check runs in a fresh interpreter, since this process has long since imported everything.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import subprocess
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+# The modules the README and ``jaxloco/__init__`` promise need jax alone (``distributions`` is
+# what lets ``ppo`` need no flax).
+JAX_ONLY = (
+    "stability",
+    "commands",
+    "kinematics",
+    "footmap",
+    "frames",
+    "terrain",
+    "curriculum",
+    "distributions",
+    "normalization",
+    "observation",
+)
+HEAVY = ("flax", "optax", "mujoco", "orbax", "chex")
+
+
+def _run(code: str) -> subprocess.CompletedProcess:
+    env = {"PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", "PATH": "/usr/bin:/bin"}
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT, timeout=300
+    )
+
+
+def _loaded_after(*modules: str) -> set[str]:
+    """Top-level package names in ``sys.modules`` after importing ``modules`` afresh."""
+    code = "\n".join(
+        ["import importlib, json, sys"]
+        + [f"importlib.import_module({m!r})" for m in modules]
+        + ["print(json.dumps(sorted({n.split('.')[0] for n in sys.modules})))"]
+    )
+    out = _run(code)
+    assert out.returncode == 0, out.stderr
+    return set(json.loads(out.stdout.splitlines()[-1]))
+
+
+def test_the_primitives_load_no_flax_optax_or_mujoco():
+    loaded = _loaded_after(*(f"jaxloco.{m}" for m in JAX_ONLY))
+    assert "jaxloco" in loaded and "jax" in loaded  # the probe itself works
+    assert not loaded & set(HEAVY), f"jax-only modules loaded {sorted(loaded & set(HEAVY))}"
+
+
+def test_ppo_loads_no_flax_or_mujoco():
+    loaded = _loaded_after("jaxloco.ppo")
+    assert "optax" in loaded  # the probe sees what ppo does need
+    assert not loaded & {"flax", "mujoco"}, sorted(loaded & {"flax", "mujoco"})
+
+
+def test_networks_still_exports_the_gaussian_helpers():
+    from jaxloco import distributions, networks
+
+    for name in distributions.__all__:
+        assert getattr(networks, name) is getattr(distributions, name)
+        assert name in networks.__all__

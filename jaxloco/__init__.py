@@ -5,6 +5,10 @@ The primitive modules (``frames``, ``stability``, ``commands``, ``kinematics``, 
 ``from jaxloco.stability import cop_margin``.
 """
 
+from jaxloco import _quiet_mjx  # stdlib only: keeps mjx's "no warp installed" notice quiet
+
+_quiet_mjx.install()
+
 __all__ = [
     "commands",
     "curriculum",

@@ -1,4 +1,5 @@
-"""Import hygiene: the primitives need only jax and PPO needs no flax.
+"""Import hygiene: the primitives need only jax, PPO needs no flax, and ``jaxloco.env`` imports
+quietly.
 
 Each check runs in a fresh interpreter, since this process has long since imported everything.
 """
@@ -9,6 +10,8 @@ import json
 import pathlib
 import subprocess
 import sys
+
+import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -66,3 +69,34 @@ def test_networks_still_exports_the_gaussian_helpers():
     for name in distributions.__all__:
         assert getattr(networks, name) is getattr(distributions, name)
         assert name in networks.__all__
+
+
+@pytest.mark.parametrize("module", ["jaxloco.env", "jaxloco.training"])
+def test_importing_the_environment_prints_nothing(module):
+    out = _run(f"import {module}")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == "" and out.stderr == "", (out.stdout, out.stderr)
+
+
+def test_a_warp_that_is_installed_but_fails_is_still_reported(tmp_path):
+    # A real error (warp present but broken) must reach the user; only "not installed" is quiet.
+    (tmp_path / "warp").mkdir()
+    broken = "raise ImportError('libcuda.so.1: cannot open shared object file')\n"
+    (tmp_path / "warp" / "__init__.py").write_text(broken)
+    out = _run(f"import sys; sys.path.insert(0, {str(tmp_path)!r}); import jaxloco.env")
+    assert out.returncode == 0, out.stderr
+    assert "Failed to import warp: libcuda.so.1" in out.stdout, out.stdout
+
+
+def test_the_filter_keeps_every_other_line():
+    from jaxloco import _quiet_mjx
+
+    text = (
+        "Failed to import warp: No module named 'warp'\n"
+        "something else\n"
+        "Failed to import mujoco_warp: No module named 'warp'\n"
+        "Failed to import mujoco_warp: No module named 'warp.fem'\n"
+    )
+    assert _quiet_mjx.filter_output(text) == (
+        "something else\nFailed to import mujoco_warp: No module named 'warp.fem'\n"
+    )

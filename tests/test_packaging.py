@@ -1,0 +1,138 @@
+"""Packaging: the core install is jax-only, and the extras cover every import.
+
+The imports are read from the source (every ``import`` statement, function-level ones included),
+so a new third-party import fails here until ``pyproject.toml`` declares it.
+"""
+
+from __future__ import annotations
+
+import ast
+import pathlib
+import re
+import sys
+import tomllib
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+
+# jaxloco's modules that promise jax alone (README, ``jaxloco/__init__``).
+JAX_ONLY = ("stability", "commands", "kinematics", "footmap", "frames", "terrain", "curriculum",
+            "distributions", "normalization", "observation", "_validate", "_quiet_mjx",
+            "__init__")
+
+# Import name -> the distribution that must be declared for it. ``jupyter_client`` comes with
+# nbclient (the notebook test drives nbclient's kernel); everything else is declared directly.
+DISTRIBUTION = {
+    "jax": "jax",
+    "numpy": "numpy",
+    "flax": "flax",
+    "optax": "optax",
+    "mujoco": "mujoco",
+    "mujoco.mjx": "mujoco-mjx",
+    "orbax": "orbax-checkpoint",
+    "tensorboardX": "tensorboardx",
+    "tqdm": "tqdm",
+    "matplotlib": "matplotlib",
+    "PIL": "pillow",
+    "chex": "chex",
+    "pytest": "pytest",
+    "hypothesis": "hypothesis",
+    "scipy": "scipy",
+    "nbclient": "nbclient",
+    "nbformat": "nbformat",
+    "jupyter_client": "nbclient",
+}
+
+
+def _name(requirement: str) -> str:
+    return re.match(r"[A-Za-z0-9_.-]+", requirement).group(0).lower()
+
+
+def _closure(extras: set[str]) -> set[str]:
+    """Distribution names the core plus ``extras`` install (following ``jaxloco[...]``)."""
+    names = {_name(r) for r in PYPROJECT["dependencies"]}
+    todo, seen = list(extras), set()
+    while todo:
+        extra = todo.pop()
+        if extra in seen:
+            continue
+        seen.add(extra)
+        for req in PYPROJECT["optional-dependencies"][extra]:
+            if _name(req) == "jaxloco":
+                todo += re.search(r"\[(.*)\]", req).group(1).split(",")
+            else:
+                names.add(_name(req))
+    return names
+
+
+def _nodes(tree: ast.AST, module_level: bool):
+    """Every node, or (``module_level``) those outside function bodies: lazy imports inside a
+    function (``terrain``'s MuJoCo export) are not paid for by ``import``."""
+    todo = [tree]
+    while todo:
+        node = todo.pop()
+        yield node
+        if not (module_level and isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)):
+            todo.extend(ast.iter_child_nodes(node))
+
+
+def _needed(path: pathlib.Path, module_level: bool = False) -> set[str]:
+    """Distributions the third-party imports of one file need."""
+    out = set()
+    for node in _nodes(ast.parse(path.read_text()), module_level):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+        else:
+            continue
+        for name in names:
+            top = name.split(".")[0]
+            if top in sys.stdlib_module_names or top in ("jaxloco", "__future__"):
+                continue
+            if name in DISTRIBUTION:
+                out.add(DISTRIBUTION[name])
+            elif top in DISTRIBUTION:
+                out.add(DISTRIBUTION[top])
+            else:
+                raise AssertionError(f"{path.relative_to(ROOT)} imports {name!r}: add it to "
+                                     "DISTRIBUTION and declare it in pyproject.toml")
+    return out
+
+
+def _makefile_extras() -> set[str]:
+    line = next(ln for ln in (ROOT / "Makefile").read_text().splitlines() if "pip install" in ln
+                and "-e" in ln)
+    return set(re.search(r"\.\[([\w,]+)\]", line).group(1).split(","))
+
+
+def test_the_core_install_is_jax_and_numpy():
+    assert {_name(r) for r in PYPROJECT["dependencies"]} == {"jax", "numpy"}
+
+
+@pytest.mark.parametrize("module", JAX_ONLY)
+def test_the_jax_only_modules_import_only_the_core(module):
+    assert _needed(ROOT / "jaxloco" / f"{module}.py", module_level=True) <= _closure(set())
+
+
+def test_the_train_extra_covers_the_package_and_the_examples():
+    files = sorted((ROOT / "jaxloco").glob("*.py")) + sorted((ROOT / "examples").glob("*.py"))
+    have = _closure({"train"})
+    missing = {f.name: sorted(_needed(f) - have) for f in files if _needed(f) - have}
+    assert not missing, missing
+
+
+def test_the_makefile_installs_what_the_suite_imports():
+    files = (sorted((ROOT / "jaxloco").glob("*.py")) + sorted((ROOT / "examples").glob("*.py"))
+             + sorted((ROOT / "tests").glob("*.py")))
+    have = _closure(_makefile_extras())
+    missing = {f.name: sorted(_needed(f) - have) for f in files if _needed(f) - have}
+    assert not missing, missing
+    assert {"flax", "optax", "mujoco", "mujoco-mjx", "chex"} <= have
+
+
+def test_the_closure_follows_self_references():
+    # the helper itself: without following "jaxloco[env,learn]" train would lack mujoco
+    assert "mujoco-mjx" in _closure({"train"}) and "mujoco" not in _closure(set())

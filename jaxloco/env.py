@@ -258,6 +258,7 @@ class LocomotionEnv:
             hfield_size=hf.size,
             hfield_pos=hf.pos,
             terrain_collision=config.terrain_collision,
+            config=config.robot,
             timestep=config.sim_dt,
         )
         self.index = robot.robot_index(self.mj_model)

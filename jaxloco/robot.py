@@ -217,7 +217,10 @@ def build_model(
         ``TERRAIN_COLLISION``: ``"feet"``, ``"feet+legs"`` (default: feet, calves, thighs) or
         ``"all"`` (also the trunk box). Robot self-collisions are always off.
       config: the ``RobotConfig`` whose joint ranges, torque limits (``ctrlrange``), start height,
-        default angles (``home`` keyframe) and friction are written into the model.
+        default angles (``home`` keyframe) and friction are written into the model (``None``:
+        the defaults). Its other fields (``kp``, ``kd``, ``action_scale``,
+        ``base_height_target``) are not model properties: the environment's PD law and reward
+        read them from ``EnvConfig.robot``, which ``LocomotionEnv`` passes here.
       timestep: physics step, s; ``None`` keeps the MJCF's 0.005.
       max_contact_points: ``None`` (default) or a cap on the contacts MJX passes to the solver
         (MJX's ``max_contact_points`` numeric: the deepest ones after collision detection). MJX

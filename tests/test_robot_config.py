@@ -1,0 +1,107 @@
+"""Every ``RobotConfig`` field given to ``EnvConfig.robot`` reaches the environment: the compiled
+MuJoCo model (joint ranges, torque limits, friction, start height, home keyframe) or its behaviour
+(the PD torques, the spawn, the base-height reward).
+
+The environment once built its model without ``config.robot``, so ``torque_limits``, the joint
+ranges and ``friction`` silently kept the A1 defaults. One ``CHANGED`` config moves every field
+away from its default, with values chosen so that any field left at its default shows.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from jaxloco import env as env_lib
+from jaxloco import robot, terrain
+from jaxloco.randomization import NO_RANDOMIZATION
+
+DEFAULT = robot.RobotConfig()
+CHANGED = robot.RobotConfig(
+    default_joint_angles=(0.05, 0.9, -1.4) * 4,
+    kp=60.0,
+    kd=5.0,
+    action_scale=0.5,
+    # joints 0-5 far above the A1 limits (20 / 55), joints 6-11 far below them
+    torque_limits=(100.0,) * 6 + (3.0,) * 6,
+    joint_lower=(-0.5, -0.5, -2.5) * 4,
+    joint_upper=(0.5, 3.0, -1.0) * 4,
+    start_height=0.38,
+    base_height_target=0.38,  # = the spawn height above the flat ground: zero base-height cost
+    friction=0.6,
+)
+ACTION = 0.5  # every joint
+QD_STUB = 0.1  # rad/s, every joint velocity the stub physics reports
+
+
+def _env(rc: robot.RobotConfig) -> env_lib.LocomotionEnv:
+    cfg = env_lib.EnvConfig(robot=rc, noise=None, randomization=NO_RANDOMIZATION)
+    flat = terrain.grid_from_heights(np.zeros((30, 30)), horizontal_scale=0.1)  # 3 m x 3 m
+    return env_lib.LocomotionEnv(cfg, grid=flat)
+
+
+@pytest.fixture(scope="module")
+def changed():
+    return _env(CHANGED)
+
+
+def test_the_changed_config_changes_every_field():
+    same = [f.name for f in dataclasses.fields(robot.RobotConfig)
+            if getattr(CHANGED, f.name) == getattr(DEFAULT, f.name)]
+    assert not same, f"add a changed value for {same}"
+
+
+def test_the_model_fields_reach_the_compiled_model(changed):
+    m, idx = changed.mj_model, changed.index
+    np.testing.assert_allclose(m.actuator_ctrlrange[idx.actuator_ids, 1], CHANGED.torque_limits)
+    np.testing.assert_allclose(m.actuator_ctrlrange[idx.actuator_ids, 0],
+                               np.negative(CHANGED.torque_limits))
+    np.testing.assert_allclose(idx.torque_limit, CHANGED.torque_limits)
+    np.testing.assert_allclose(m.jnt_range[idx.joint_ids, 0], CHANGED.joint_lower)
+    np.testing.assert_allclose(m.jnt_range[idx.joint_ids, 1], CHANGED.joint_upper)
+    np.testing.assert_allclose(idx.joint_range, CHANGED.joint_range)
+    # the terrain and every robot geom that can touch it
+    touching = [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
+    assert idx.terrain_geom in touching and len(touching) > 1
+    np.testing.assert_allclose(m.geom_friction[touching, 0], CHANGED.friction)
+    home = m.key_qpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")]
+    np.testing.assert_allclose(home[2], CHANGED.start_height)
+    np.testing.assert_allclose(home[idx.qpos_adr], CHANGED.default_joint_angles)
+    np.testing.assert_allclose(m.body_pos[idx.trunk_body, 2], CHANGED.start_height)
+
+
+@pytest.mark.parametrize("rc", [DEFAULT, CHANGED], ids=["default", "changed"])
+def test_the_control_fields_reach_the_spawn_torques_and_reward(rc, monkeypatch):
+    # Stub the physics: MJX's step leaves the pose as it is and reports every velocity as
+    # QD_STUB. The PD law is then a worked example, and one compilation costs seconds, not a
+    # minute. What the stub returns is all the env measures, so the torques written into ctrl
+    # at the last substep are tau = clip(kp (q0 + s a - q) - kd qd, +-limit) with q = q0.
+    monkeypatch.setattr(env_lib.mjx, "step", lambda model, data: data.replace(
+        qvel=jnp.full_like(data.qvel, QD_STUB)))
+    env = _env(rc)
+    state = jax.jit(env.reset)(jax.random.key(0))
+    idx = env.index
+    # the spawn: trunk start_height above the (zero) ground, joints at the default angles
+    np.testing.assert_allclose(state.data.qpos[2], rc.start_height, atol=1e-6)
+    np.testing.assert_allclose(state.data.qpos[idx.qpos_adr], rc.default_joint_angles, atol=1e-6)
+
+    nxt = jax.jit(env.step)(state, jnp.full(12, ACTION))
+    assert not bool(nxt.termination) and not bool(nxt.truncation)
+    tau = np.asarray(nxt.data.ctrl[idx.actuator_ids])
+    limit = np.asarray(rc.torque_limits)
+    want = np.clip(rc.kp * rc.action_scale * ACTION - rc.kd * QD_STUB, -limit, limit)
+    # default: 40 * 0.25 * 0.5 - 1 * 0.1 = 4.9 on every joint (under 20 / 55);
+    # changed: 60 * 0.5 * 0.5 - 5 * 0.1 = 14.5 on joints 0-5, clipped to 3 on joints 6-11
+    np.testing.assert_allclose(want, [4.9] * 12 if rc is DEFAULT else [14.5] * 6 + [3.0] * 6,
+                               rtol=1e-6)
+    np.testing.assert_allclose(tau, want, rtol=1e-5)
+    base_height_cost = float(nxt.metrics.reward_terms.base_height)
+    if rc is CHANGED:  # target = the spawn height
+        assert abs(base_height_cost) < 1e-6
+    else:  # 0.42 m against 0.25 m
+        assert base_height_cost < -1e-4

@@ -8,11 +8,15 @@ the batch sizes, and no per-sample loop is needed.
 ``jaxloco.ppo`` keeps one :class:`RunningStats` over ``(Observation.proprio,
 Observation.privileged)``; any pytree of ``(..., F)`` arrays works.
 
-Example::
+Example (two features, a batch of ``T x B = 2 x 2`` samples; any leading axes):
 
-    stats = init((jnp.zeros(48), jnp.zeros(7)))          # feature shapes (48,), (7,)
-    stats = update(stats, (proprio_TB48, privileged_TB7)) # any leading axes
-    proprio_n, privileged_n = normalize(stats, (proprio, privileged))
+  >>> stats = init((jnp.zeros(2),))                           # one leaf, feature shape (2,)
+  >>> x = jnp.array([[[1.0, 10.0], [3.0, 10.0]], [[5.0, 10.0], [7.0, 10.0]]])   # (2, 2, 2)
+  >>> stats = update(stats, (x,))
+  >>> stats.count, stats.mean[0], stats.var[0]                # 4 samples; var of 1, 3, 5, 7 = 5
+  (Array(4., dtype=float32), Array([ 4., 10.], dtype=float32), Array([5., 0.], dtype=float32))
+  >>> normalize(stats, (jnp.array([9.0, 10.0]),))[0]          # (9 - 4) / sqrt(5 + 1e-4); 0 / ...
+  Array([2.236046, 0.      ], dtype=float32)
 """
 
 from __future__ import annotations

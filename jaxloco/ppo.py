@@ -299,9 +299,14 @@ def gae(
     Returns:
       ``(advantage, returns)``, both ``[T, B]`` float32.
 
-    Example::
+    Example (``T = 2`` steps of ``B = 1`` robot, reward 1, value 0, ``gamma`` 0.5, ``lam`` 1):
 
-        adv, ret = gae(r, v, term, trunc, v, v_last)   # rsl_rl's bootstrap with V(o_t)
+      >>> r, v, no = jnp.ones((2, 1)), jnp.zeros((2, 1)), jnp.zeros((2, 1))
+      >>> gae(r, v, no, no, v, jnp.zeros(1), gamma=0.5, lam=1.0)[1][:, 0]  # R_0 = 1 + 0.5 R_1
+      Array([1.5, 1. ], dtype=float32)
+      >>> timeout = jnp.array([[1.0], [0.0]])      # a time-out at t = 0, V(o_1) = 2 bootstraps:
+      >>> gae(r, v, no, timeout, 2 * r, jnp.zeros(1), gamma=0.5, lam=1.0)[1][:, 0]  # 1 + 0.5 * 2
+      Array([2., 1.], dtype=float32)
     """
     reward = _validate.trailing("gae", "reward", reward, (None, None))
     shape = reward.shape

@@ -1603,9 +1603,13 @@ def add_hfield_to_spec(spec, hfield: HField, *, name: str = "terrain", **geom_at
       The new ``mujoco.MjsGeom``.
 
     Example:
+      >>> import mujoco
       >>> spec = mujoco.MjSpec()
-      >>> geom = add_hfield_to_spec(spec, to_hfield(build_grid(jax.random.key(0), TEST)))
+      >>> hfield = to_hfield(build_grid(jax.random.key(0), TEST))
+      >>> geom = add_hfield_to_spec(spec, hfield)
       >>> model = spec.compile()
+      >>> model.nhfield, (int(model.hfield_nrow[0]), int(model.hfield_ncol[0])) == hfield.data.shape
+      (1, True)
     """
     import mujoco
 

@@ -8,7 +8,6 @@ sort-free, hull-free formula. Every jitted function is compiled once per input s
 
 from __future__ import annotations
 
-import doctest
 import functools
 import math
 
@@ -579,11 +578,9 @@ def test_non_boolean_mask_and_traced_hyper_parameters_raise_type_error():
         jax.jit(stability.cop_margin)(np.zeros((4, 2)), np.zeros(4), min_force=1.0)
 
 
-def test_public_api_is_listed_and_docstring_examples_run():
-    for name in stability.__all__:
-        assert getattr(stability, name) is not None
-        obj = getattr(stability, name)
-        if callable(obj):
-            assert "Args:" in obj.__doc__ and "Returns:" in obj.__doc__ and ">>>" in obj.__doc__
-    result = doctest.testmod(stability, optionflags=doctest.ELLIPSIS)
-    assert result.failed == 0 and result.attempted >= 20
+def test_every_public_function_has_an_example():
+    # The examples run with the suite (--doctest-modules, pyproject.toml); Args / Returns are
+    # checked for every module by test_api_docs.
+    public = [(name, getattr(stability, name)) for name in stability.__all__]
+    missing = [name for name, obj in public if callable(obj) and ">>>" not in obj.__doc__]
+    assert not missing, missing

@@ -1,5 +1,8 @@
 """Laws of command sampling and global velocity tracking in ``jaxloco.commands``."""
 
+import functools
+
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -165,11 +168,17 @@ def test_resample_where_replaces_only_the_masked_commands():
 
 
 def test_sampling_jits_with_the_config_static_and_does_not_recompile():
-    sample = jax.jit(C.sample_command, static_argnames=("config", "shape"))
+    chex.clear_trace_counter()
+
+    @functools.partial(jax.jit, static_argnames=("config", "shape"))
+    @chex.assert_max_traces(n=1)
+    def sample(key, config, shape):
+        return C.sample_command(key, config, shape)
+
     sample(jax.random.key(0), C.PAPER_COMMANDS, (4,))
-    compiled = sample._cache_size()
-    sample(jax.random.key(1), C.CommandConfig(), (4,))  # an equal config: the same cache entry
-    assert sample._cache_size() == compiled
+    sample(jax.random.key(1), C.CommandConfig(), (4,))  # an equal config: no second trace
+    with pytest.raises(AssertionError, match="traced > 1"):  # (the check can fail)
+        sample(jax.random.key(1), C.CommandConfig(), (5,))
 
 
 def test_config_defaults_follow_legged_gym_and_the_paper():

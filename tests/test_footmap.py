@@ -1,5 +1,6 @@
 """Laws of the scan grid and the foot position map in ``jaxloco.footmap``."""
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -242,13 +243,17 @@ def test_config_defaults_are_the_papers_values():
         F.FootMapConfig(length_y=1.05)
 
 
-def test_the_env_step_jits_without_recompiling():
-    step = jax.jit(F.foot_map_from_joints)
+def test_foot_map_from_joints_jits_without_retracing():
+    chex.clear_trace_counter()
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def fmap(q, quat, grid):
+        return F.foot_map_from_joints(q, quat, grid)
+
     quat = jnp.array([1.0, 0.0, 0.0, 0.0])
-    step(jnp.zeros((8, 12)), jnp.broadcast_to(quat, (8, 4)), GRID)
-    compiled = step._cache_size()  # (the cache is shared with other jits of the same function)
-    step(jnp.ones((8, 12)), jnp.broadcast_to(quat, (8, 4)), GRID)
-    assert step._cache_size() == compiled
+    fmap(jnp.zeros((8, 12)), jnp.broadcast_to(quat, (8, 4)), GRID)
+    fmap(jnp.ones((8, 12)), jnp.broadcast_to(quat, (8, 4)), GRID)  # new values, same shapes
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import chex
 import hypothesis.extra.numpy as hnp
 import jax
 import jax.numpy as jnp
@@ -426,10 +427,17 @@ def test_scan_batch_shapes(batch):
 
 
 def test_scan_jit_does_not_recompile():
-    f = jax.jit(T.height_scan)
-    f(ROT_GRID, jnp.zeros((4, 3)), jnp.zeros(4), SCAN)
-    f(ROT_GRID, jnp.ones((4, 3)), jnp.ones(4), SCAN)
-    assert f._cache_size() == 1
+    chex.clear_trace_counter()
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def scan(grid, pos, yaw, points):
+        return T.height_scan(grid, pos, yaw, points)
+
+    scan(ROT_GRID, jnp.zeros((4, 3)), jnp.zeros(4), SCAN)
+    scan(ROT_GRID, jnp.ones((4, 3)), jnp.ones(4), SCAN)
+    # another grid of the same shapes: the grid is an argument, not a constant
+    scan(ROT_GRID.replace(heights=ROT_GRID.heights + 1.0), jnp.ones((4, 3)), jnp.ones(4), SCAN)
 
 
 def test_grid_is_a_pytree_of_its_arrays_with_static_metadata():

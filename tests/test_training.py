@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import os
 import subprocess
 import sys
 from pathlib import Path
 from typing import NamedTuple
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -133,29 +135,30 @@ def toy_config(**kw) -> training.TrainConfig:
     return training.TrainConfig(**base)
 
 
-def _params_close(a, b, atol=1e-5):
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
-        np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=atol, rtol=1e-5)
-
-
 # --------------------------------------------------------------------------------------------
 # The iteration
 # --------------------------------------------------------------------------------------------
 
 
-def test_iteration_metrics_and_no_recompile():
+def test_iteration_metrics_and_no_recompile(caplog):
     env, cfg = ToyEnv(), toy_config()
     ppo = training.make_stage_ppo(cfg)
     carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0))
     iteration = training.make_train_iteration(env, ppo, cfg)
-    carry, m = iteration(carry, jax.random.PRNGKey(1))
-    carry, m = iteration(carry, jax.random.PRNGKey(2))
-    assert iteration._cache_size() == 1  # the second call did not recompile
+    k1, k2 = jax.random.PRNGKey(1), jax.random.PRNGKey(2)
+    with jax.log_compiles(), caplog.at_level(logging.WARNING, logger="jax"):
+        carry, m = jax.block_until_ready(iteration(carry, k1))
+        first = [r.getMessage() for r in caplog.records if "Finished tracing" in r.getMessage()]
+        caplog.clear()
+        carry, m = jax.block_until_ready(iteration(carry, k2))
+        again = [r.getMessage() for r in caplog.records if "Finished tracing" in r.getMessage()]
+    assert first, "the log shows no trace of the first call: this check would see nothing"
+    assert not again, again  # the second call did not retrace (nor recompile)
     for name in ("ppo/total_loss", "ppo/kl", "reward/total", "reward/tracking", "reward/effort",
                  "env/terrain_level", "env/tracking_error", "env/power", "episode/return",
                  "episode/count", "episode/done_fraction", "nonfinite"):
         assert name in m, name
-    # 8 robots x 16 steps with 8-step episodes (none terminates at these speeds): 16 episodes.
+    # one iteration: 8 robots x 8 steps with 8-step episodes (none terminates): 8 episodes.
     assert float(m["episode/count"]) == 8.0
     assert float(m["episode/done_fraction"]) == pytest.approx(1 / 8)
     assert float(m["episode/length"]) == pytest.approx(8.0)
@@ -242,8 +245,10 @@ def test_resume_gives_the_same_next_iteration(tmp_path):
     assert part.last_checkpoint == 2
     resumed = training.train(cfg, tmp_path / "part", resume=True, progress=False, env=ToyEnv())
     assert resumed.iterations == 4 and len(resumed.history) == 2
-    _params_close(full.carry.train_state.params, resumed.carry.train_state.params, atol=1e-6)
-    _params_close(full.carry.env_state.x, resumed.carry.env_state.x, atol=1e-6)
+    chex.assert_trees_all_close(full.carry.train_state.params,
+                                resumed.carry.train_state.params, atol=1e-6, rtol=1e-5)
+    chex.assert_trees_all_close(full.carry.env_state.x, resumed.carry.env_state.x, atol=1e-6,
+                                rtol=1e-5)
     assert full.history[-1]["reward/total"] == pytest.approx(resumed.history[-1]["reward/total"])
     lines = (tmp_path / "part" / "metrics.jsonl").read_text().splitlines()
     assert [json.loads(ln)["iteration"] for ln in lines] == [0, 1, 2, 3]
@@ -270,7 +275,7 @@ def test_nan_guard_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     obs = ToyEnv().reset(jax.random.PRNGKey(0)).obs
     state, step = training.restore_train_state(tmp_path / "run", training.make_stage_ppo(cfg), obs)
     assert step == 2 and int(state.step) == 2
-    _params_close(state.params, result.carry.train_state.params, atol=0)
+    chex.assert_trees_all_equal(state.params, result.carry.train_state.params)
 
 
 def test_stage_two_switches_the_entropy_coefficient(tmp_path):

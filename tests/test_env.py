@@ -12,9 +12,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxloco import commands, frames, rewards, terrain
+from jaxloco import commands, frames, terrain
 from jaxloco import env as env_lib
-from jaxloco.observation import PROPRIO_DIM, SCAN_SHAPE
+from jaxloco.observation import PROPRIO_DIM, PROPRIO_SLICES, SCAN_SHAPE
 
 NUM_ROBOTS = 15
 
@@ -134,18 +134,20 @@ def test_a_robot_turning_in_place_sees_its_world_command_rotate(env, fns, start)
     quat = jnp.stack([jnp.cos(yaws / 2), 0 * yaws, 0 * yaws, jnp.sin(yaws / 2)], -1)
     s = _with(s, data=s.data.replace(qpos=s.data.qpos.at[:, 3:7].set(quat)))
     s = step(s, jnp.zeros((NUM_ROBOTS, 12)))
-    # the observed command (proprio[9:12] scaled by (2, 2, 0.25)) is the world command in the
-    # heading frame of the robot after the step
+    # one step of standing on level 0: nobody falls (no robot is left out of the checks below)
+    assert bool(jnp.all(s.termination == 0))
+    # the observed (scaled) command is the world command in the heading frame of the robot
+    # after the step
     yaw_now = frames.yaw_of(s.data.qpos[:, 3:7])
     expected = commands.world_to_local_command(world_cmd, yaw_now)
-    observed = s.obs.proprio[:, 9:12] / jnp.array([2.0, 2.0, 0.25])
-    alive = s.termination == 0
-    err = jnp.abs(observed - expected).max(-1)
+    scale = jnp.asarray(env.config.obs_scales.command)
+    observed = s.obs.proprio[:, PROPRIO_SLICES["command"]] / scale
     # the observation noise is off for commands, so this is exact up to float32
-    assert bool(jnp.all(jnp.where(alive, err, 0.0) < 1e-4))
+    np.testing.assert_allclose(observed, expected, atol=1e-4)
     # it really rotates: robots facing away from +x see a negative forward command
-    back = jnp.abs(yaw_now) > 2.0
-    assert bool(jnp.all(jnp.where(back & alive, observed[:, 0] < -0.3, True)))
+    back = np.asarray(jnp.abs(yaw_now) > 2.0)
+    assert back.sum() >= 2 and (~back).sum() >= 2
+    assert np.all(np.asarray(observed[:, 0])[back] < -0.3)
 
 
 def test_heading_commands_turn_the_robot_towards_its_target_heading():
@@ -162,12 +164,13 @@ def test_heading_commands_turn_the_robot_towards_its_target_heading():
     targets = yaw0 + jnp.array([0.8, -0.8, 3.6, -3.6])  # the last two wrap: shorter the other way
     s = s.replace(W_command=jnp.stack([jnp.ones(n), jnp.zeros(n), targets], -1))
     s = step(s, jnp.zeros((n, 12)))
+    assert bool(jnp.all(s.termination == 0))  # every robot is checked below
     yaw = frames.yaw_of(s.data.qpos[:, 3:7])
-    observed = s.obs.proprio[:, 11] / 0.25
+    yaw_rate = s.obs.proprio[:, PROPRIO_SLICES["command"]][:, 2]
+    observed = yaw_rate / cfg.obs_scales.command[2]
     err = np.angle(np.exp(1j * (np.asarray(targets, np.float64) - np.asarray(yaw, np.float64))))
     want = np.clip(0.5 * err, -1.0, 1.0)
-    alive = np.asarray(s.termination) == 0
-    np.testing.assert_allclose(np.asarray(observed)[alive], want[alive], atol=1e-3)
+    np.testing.assert_allclose(np.asarray(observed), want, atol=1e-3)
     assert want[2] < 0 < want[3]  # 3.6 rad to the left is 2.7 rad to the right
 
 
@@ -209,8 +212,3 @@ def test_reward_terms_sum_to_the_reward(env, fns, start):
 def test_config_rejects_unknown_stability_criterion():
     with pytest.raises(ValueError, match="'stability'"):
         env_lib.EnvConfig(stability="zmp")
-
-
-def test_reward_weights_are_one_config():
-    # the environment reads its weights from RewardWeights only
-    assert env_lib.EnvConfig().rewards == rewards.RewardWeights()

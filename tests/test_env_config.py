@@ -1,10 +1,14 @@
-"""Every ``RobotConfig`` field given to ``EnvConfig.robot`` reaches the environment: the compiled
-MuJoCo model (joint ranges, torque limits, friction, start height, home keyframe) or its behaviour
-(the PD torques, the spawn, the base-height reward).
+"""The environment does what its config says: every ``RobotConfig`` field given to
+``EnvConfig.robot`` reaches the compiled MuJoCo model (joint ranges, torque limits, friction, start
+height, home keyframe) or its behaviour (the PD torques, the spawn, the base-height reward), and
+the reward terms are weighted by ``EnvConfig.rewards``.
 
 The environment once built its model without ``config.robot``, so ``torque_limits``, the joint
 ranges and ``friction`` silently kept the A1 defaults. One ``CHANGED`` config moves every field
 away from its default, with values chosen so that any field left at its default shows.
+
+The step tests stub MJX's physics step (:func:`_stub_physics`): what is under test is the path
+from the config to the torques and rewards, and one compilation then costs seconds, not a minute.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ import numpy as np
 import pytest
 
 from jaxloco import env as env_lib
-from jaxloco import robot, terrain
+from jaxloco import rewards, robot, terrain
 from jaxloco.randomization import NO_RANDOMIZATION
 
 DEFAULT = robot.RobotConfig()
@@ -39,10 +43,17 @@ ACTION = 0.5  # every joint
 QD_STUB = 0.1  # rad/s, every joint velocity the stub physics reports
 
 
-def _env(rc: robot.RobotConfig) -> env_lib.LocomotionEnv:
-    cfg = env_lib.EnvConfig(robot=rc, noise=None, randomization=NO_RANDOMIZATION)
+def _env(rc: robot.RobotConfig = DEFAULT, weights: rewards.RewardWeights | None = None):
+    cfg = env_lib.EnvConfig(robot=rc, rewards=weights or rewards.RewardWeights(), noise=None,
+                            randomization=NO_RANDOMIZATION)
     flat = terrain.grid_from_heights(np.zeros((30, 30)), horizontal_scale=0.1)  # 3 m x 3 m
     return env_lib.LocomotionEnv(cfg, grid=flat)
+
+
+def _stub_physics(monkeypatch):
+    """MJX's step leaves the pose as it is and reports every velocity as ``QD_STUB``."""
+    monkeypatch.setattr(env_lib.mjx, "step", lambda model, data: data.replace(
+        qvel=jnp.full_like(data.qvel, QD_STUB)))
 
 
 @pytest.fixture(scope="module")
@@ -77,12 +88,9 @@ def test_the_model_fields_reach_the_compiled_model(changed):
 
 @pytest.mark.parametrize("rc", [DEFAULT, CHANGED], ids=["default", "changed"])
 def test_the_control_fields_reach_the_spawn_torques_and_reward(rc, monkeypatch):
-    # Stub the physics: MJX's step leaves the pose as it is and reports every velocity as
-    # QD_STUB. The PD law is then a worked example, and one compilation costs seconds, not a
-    # minute. What the stub returns is all the env measures, so the torques written into ctrl
-    # at the last substep are tau = clip(kp (q0 + s a - q) - kd qd, +-limit) with q = q0.
-    monkeypatch.setattr(env_lib.mjx, "step", lambda model, data: data.replace(
-        qvel=jnp.full_like(data.qvel, QD_STUB)))
+    # With the stub physics the PD law is a worked example: the torques written into ctrl at
+    # the last substep are tau = clip(kp (q0 + s a - q) - kd qd, +-limit) with q = q0.
+    _stub_physics(monkeypatch)
     env = _env(rc)
     state = jax.jit(env.reset)(jax.random.key(0))
     idx = env.index
@@ -105,3 +113,26 @@ def test_the_control_fields_reach_the_spawn_torques_and_reward(rc, monkeypatch):
         assert abs(base_height_cost) < 1e-6
     else:  # 0.42 m against 0.25 m
         assert base_height_cost < -1e-4
+
+
+def test_every_reward_term_is_weighted_by_the_config(monkeypatch):
+    # Twice every weight: each logged term doubles, and so does the reward (not clipped at 0).
+    _stub_physics(monkeypatch)
+    fields = {f.name for f in dataclasses.fields(rewards.RewardWeights)}
+    assert fields == set(rewards.RewardTerms._fields) | {"tracking_sigma", "only_positive_rewards"}
+    base = rewards.RewardWeights(only_positive_rewards=False)
+    double = dataclasses.replace(
+        base, **{name: 2 * getattr(base, name) for name in rewards.RewardTerms._fields})
+    env1, env2 = _env(weights=base), _env(weights=double)
+    state = jax.jit(env1.reset)(jax.random.key(0))
+    action = jnp.full(12, ACTION)
+    s1, s2 = jax.jit(env1.step)(state, action), jax.jit(env2.step)(state, action)
+    t1, t2 = s1.metrics.reward_terms._asdict(), s2.metrics.reward_terms._asdict()
+    moving = [name for name, v in t1.items() if abs(float(v)) > 1e-9]
+    # the stub moves every joint and the base: these terms are nonzero, so their doubling shows
+    assert {"lin_vel_tracking", "lin_vel_z", "ang_vel_xy", "torques", "joint_acc",
+            "base_height", "action_rate"} <= set(moving), moving
+    for name in t1:
+        np.testing.assert_allclose(t2[name], 2 * t1[name], rtol=1e-5, atol=1e-9, err_msg=name)
+    np.testing.assert_allclose(s2.reward, 2 * s1.reward, rtol=1e-5)
+    assert abs(float(s1.reward)) > 1e-6

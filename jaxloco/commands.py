@@ -46,6 +46,7 @@ __all__ = [
     "command_observation",
     "wrap_angle",
     "resolve_heading",
+    "command_direction_flags",
 ]
 
 MODES = ("global", "local")
@@ -353,3 +354,33 @@ def command_observation(cmd: jnp.ndarray, yaw: jnp.ndarray, mode: str = "global"
     yaw = jnp.asarray(yaw)
     batch = _validate.broadcast_batch("command_observation", cmd=(cmd, 1), yaw=(yaw, 0))
     return jnp.broadcast_to(cmd, batch + (3,))
+
+
+def command_direction_flags(
+    B_cmd_xy: jnp.ndarray, half_angle: float = math.pi / 4
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """Whether a base-frame velocity command points ahead of the robot, or behind it.
+
+    The probe of the heading habit (RESULTS.md): with uniformly sampled commands and headings,
+    each flag is true for about ``half_angle / pi`` of the samples (a quarter at 45 degrees); a
+    policy that turns its back to its commands drives "behind" up and "ahead" down.
+
+    Args:
+      B_cmd_xy: ``(..., 2)`` m/s, the linear command in the base frame (x forward).
+      half_angle: rad, the half-width of each cone around +x and -x.
+
+    Returns:
+      ``(ahead, behind)``, ``(...)`` bool: the command's direction is within ``half_angle`` of
+      +x (-x). A zero command is neither.
+
+    Example:
+      >>> ahead, behind = command_direction_flags(jnp.array([[1.0, 0.2], [-1.0, 0.0], [0., 0.]]))
+      >>> ahead.tolist(), behind.tolist()
+      ([True, False, False], [False, True, False])
+    """
+    B_cmd_xy = _validate.trailing("command_direction_flags", "B_cmd_xy", B_cmd_xy, (2,))
+    x, y = B_cmd_xy[..., 0], B_cmd_xy[..., 1]
+    moving = (x != 0) | (y != 0)
+    c = math.cos(half_angle)
+    norm = jnp.sqrt(jnp.where(moving, x * x + y * y, 1.0))
+    return moving & (x >= c * norm), moving & (-x >= c * norm)

@@ -195,6 +195,8 @@ class EnvMetrics(NamedTuple):
     episode_done: jnp.ndarray
     tracking_error: jnp.ndarray
     power: jnp.ndarray
+    command_ahead: jnp.ndarray
+    command_behind: jnp.ndarray
 
 
 @struct.dataclass
@@ -430,6 +432,8 @@ class LocomotionEnv:
             episode_done=zero,
             tracking_error=zero,
             power=zero,
+            command_ahead=zero,
+            command_behind=zero,
         )
         return EnvState(
             data=data,
@@ -676,6 +680,8 @@ class LocomotionEnv:
             pick(jnp.zeros(4), in_contact.astype(jnp.float32)),
         )
         joint_power = jnp.sum(jnp.abs(taus[-1] * qd))
+        # the probe of the heading habit: is the command within 45 degrees of the robot's +x?
+        ahead, behind = commands.command_direction_flags(B_cmd[:2])
         metrics = EnvMetrics(
             reward_terms=weighted,
             terrain_level=state.terrain_level.astype(jnp.float32),
@@ -685,6 +691,8 @@ class LocomotionEnv:
             episode_done=done.astype(jnp.float32),
             tracking_error=jnp.linalg.norm(B_cmd[:2] - B_v[:2]),
             power=joint_power,
+            command_ahead=ahead.astype(jnp.float32),
+            command_behind=behind.astype(jnp.float32),
         )
         return EnvState(
             data=data,

@@ -91,6 +91,13 @@ triangulates each cell, so a wall between a stone node and a pit node is a slope
 hole is ``(gap + s)`` wide at the stone tops, ``gap`` wide half-way down and ``(gap - s)`` at the
 bottom (Isaac Gym's trimesh made such walls vertical).
 
+Narrow gaps. A gap narrower than a foot (``narrow_gap`` = 0.04 m, the A1's foot diameter; the
+table's levels 0 and 1) is not a pit for the foot: in the paper (vertical walls, exact widths) a
+2 cm foot cannot enter a 2.5 cm gap, and level 0 is nearly flat. A one-cell gap 1 m deep becomes,
+once triangulated, a V-groove 10 cm wide at the top into which a foot sphere wedges deeply. So
+the nodes of a gap narrower than ``narrow_gap`` lie only ``narrow_gap_depth`` (1 cm) below the
+lowest stone top around them (the 3 x 3 neighbourhood); wider gaps keep the pit.
+
 The grid
 --------
 ``build_grid`` tiles ``levels x types`` sub-terrains, legged_gym style: axis 0 (x) runs over the
@@ -596,18 +603,23 @@ def stones(
     gap: Ramp = (0.025, 0.20),
     shift: Ramp = (0.0, 0.10),
     height: Ramp = (0.01, 0.10),
+    narrow_gap: float = 0.04,
+    narrow_gap_depth: float = 0.01,
 ) -> jax.Array:
     """The paper's stepping stones (its table by default; the module docstring has our reading).
 
     Square stones ``size`` m wide, ``gap`` m apart (both rounded half up to whole cells, the gap
     to at least one), rows along y offset by whole cells uniform in ``[-shift, shift]``, tops
-    uniform in ``[-height, height]``, over a pit at ``-pit_depth``.
+    uniform in ``[-height, height]``, over a pit at ``-pit_depth``; a gap narrower than
+    ``narrow_gap`` (before rounding) is only ``narrow_gap_depth`` deep (module docstring).
 
     Args:
       size: m, stone width.
       gap: m, gap between stones.
       shift: m, the largest row offset.
       height: m, half-range of the stone tops.
+      narrow_gap: m, gaps narrower than this (a foot's diameter) are shallow, not pits.
+      narrow_gap_depth: m, depth of a narrow gap below the lowest stone top around it.
 
     Returns:
       ``(n, n)`` heights, m.
@@ -619,7 +631,18 @@ def stones(
     d = _clip_difficulty(difficulty)
     u_shift, u_top = _draw(key, *_lattice_shapes(_lattice_half(t, size, gap)))
     lat = _stone_lattice(u_shift, u_top, t, d, size, gap, shift, height)
-    return _with_platform(t, jnp.where(lat.on, lat.top, -pit_depth))
+    floor = _gap_floor(lat, _lerp(gap, d) < narrow_gap, narrow_gap_depth, pit_depth)
+    return _with_platform(t, jnp.where(lat.on, lat.top, floor))
+
+
+def _gap_floor(lat: _Lattice, narrow: jax.Array, depth: float, pit_depth: float) -> jax.Array:
+    """``(n, n)`` m: the floor of the gaps: ``depth`` below the lowest stone top in each node's
+    3 x 3 neighbourhood where ``narrow`` (a traced bool), else (or with no stone around) the pit.
+    """
+    tops = jnp.where(lat.on, lat.top, jnp.inf)
+    lowest = jax.lax.reduce_window(tops, jnp.inf, jax.lax.min, (3, 3), (1, 1), "SAME")
+    shallow = jnp.where(jnp.isfinite(lowest), lowest - depth, -pit_depth)
+    return jnp.where(narrow, shallow, -pit_depth)
 
 
 def small_stones(

@@ -308,3 +308,26 @@ def test_heading_mode_samples_headings_in_its_range():
     assert cmd[:, 2].min() >= -np.pi and cmd[:, 2].max() <= np.pi
     assert cmd[:, 2].std() > 1.5  # spread over the whole turn, not the yaw-rate range
     assert cfg.low[2] == -np.pi and C.PAPER_COMMANDS.low[2] == -1.0
+
+
+# -- command_direction_flags: the heading-habit probe -----------------------------------------
+
+
+@given(hnp.arrays(np.float32, (16, 2), elements=st.floats(-2, 2, width=32)))
+def test_direction_flags_swap_under_a_half_turn(cmd):
+    # law: turning the command by pi swaps "ahead" and "behind"; never both
+    ahead, behind = C.command_direction_flags(jnp.asarray(cmd))
+    ahead2, behind2 = C.command_direction_flags(-jnp.asarray(cmd))
+    np.testing.assert_array_equal(ahead, behind2)
+    np.testing.assert_array_equal(behind, ahead2)
+    assert not np.any(np.asarray(ahead) & np.asarray(behind))
+
+
+def test_direction_flags_share_of_uniform_directions_is_the_cone_fraction():
+    angle = jnp.linspace(-jnp.pi, jnp.pi, 3600, endpoint=False)
+    cmd = jnp.stack([jnp.cos(angle), jnp.sin(angle)], axis=-1)
+    ahead, behind = C.command_direction_flags(cmd)
+    assert float(jnp.mean(ahead)) == pytest.approx(0.25, abs=1e-3)
+    assert float(jnp.mean(behind)) == pytest.approx(0.25, abs=1e-3)
+    zero_ahead, zero_behind = C.command_direction_flags(jnp.zeros((3, 2)))
+    assert not np.any(zero_ahead) and not np.any(zero_behind)

@@ -538,3 +538,39 @@ def test_mjcf_snippets_and_data_match_spec():
 def test_flat_grid_hfield():
     hf = T.to_hfield(T.grid_from_heights(np.zeros((3, 4)), horizontal_scale=1.0))
     assert hf.size[2] == 1.0 and not hf.data.any()
+
+
+# -- narrow stone gaps (issue 13: a foot must not wedge into a level-0 gap) -------------------
+
+
+def test_narrow_gaps_are_shallow_and_wide_gaps_are_pits():
+    for level, shallow in ((0, True), (1, False), (9, False)):
+        h = np.asarray(T.stones(jax.random.key(3), level / 9))
+        assert (h.min() > -0.05) == shallow, (level, h.min())
+
+
+def test_a_foot_resting_over_a_level0_gap_stays_within_1cm_of_the_stone_tops():
+    # C MuJoCo: a 2 cm sphere carrying a quarter of the A1's weight (3.1 kg) dropped over the
+    # middle of a level-0 gap; it must come to rest within 1 cm of the lower neighbouring top.
+    import mujoco
+
+    s = 0.05
+    h = np.asarray(T.stones(jax.random.key(3), 0.0, tile_size=3.0, platform_size=0.05))
+    gaps = np.argwhere(h < h.max() - 0.015)  # gap nodes (stone tops are within +-1 cm)
+    i, j = gaps[len(gaps) // 2]
+    lo_top = min(h[a, b] for a in range(i - 1, i + 2) for b in range(j - 1, j + 2)
+                 if h[a, b] >= h.max() - 0.02 - 1e-6 and (a, b) != (i, j))
+    hf = T.to_hfield(T.grid_from_heights(h, horizontal_scale=s))
+    xml = f"""<mujoco><option timestep="0.002"/>
+      <asset><hfield name="t" nrow="{hf.nrow}" ncol="{hf.ncol}"
+        size="{' '.join(map(str, hf.size))}"/></asset>
+      <worldbody><geom type="hfield" hfield="t" pos="{' '.join(map(str, hf.pos))}"/>
+        <body pos="{i * s} {j * s} {h.max() + 0.05}"><freejoint/>
+          <geom type="sphere" size="0.02" mass="3.1"/></body></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    model.hfield_data[:] = hf.data.ravel()
+    data = mujoco.MjData(model)
+    mujoco.mj_step(model, data, nstep=1000)
+    bottom = data.qpos[2] - 0.02
+    assert abs(data.qvel[2]) < 0.05  # at rest
+    assert bottom > lo_top - 0.01, (bottom, lo_top)

@@ -396,7 +396,8 @@ def make_tasks(cfg: EvalConfig) -> Task:
 def set_commands(env: LocomotionEnv, state, velocity: jnp.ndarray,
                  direction: jnp.ndarray | float = 0.0, yaw: jnp.ndarray | float = 0.0):
     """Give freshly reset robots a linear command of ``velocity`` m/s, ``direction`` rad to the
-    left of where each one faces (default 0: straight ahead), with no yaw rate.
+    left of where each one faces (default 0: straight ahead), with no yaw rate (with heading
+    commands: the spawn heading as the target heading).
 
     Writes ``W_command`` (in the mode's frame) and the command entries of the first observation
     (the environment recomputes the observation from ``W_command`` at every step after that).
@@ -418,7 +419,11 @@ def set_commands(env: LocomotionEnv, state, velocity: jnp.ndarray,
                           axis=-1)
     W_command = (commands_lib.local_to_world_command(B_command, yaw) if mode == "global"
                  else B_command)
-    seen = commands_lib.command_observation(W_command, yaw, mode)
+    if env.config.commands.heading is not None:
+        # heading commands: the third entry is the target heading; hold the spawn heading
+        W_command = W_command.at[..., 2].set(jnp.broadcast_to(yaw, velocity.shape))
+    seen = commands_lib.command_observation(
+        commands_lib.resolve_heading(W_command, yaw, env.config.commands), yaw, mode)
     seen = seen * jnp.asarray(env.config.obs_scales.command, jnp.float32)
     proprio = state.obs.proprio.at[:, _PROPRIO_COMMAND].set(seen)
     return state.replace(W_command=W_command, obs=state.obs._replace(proprio=proprio))

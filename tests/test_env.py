@@ -139,7 +139,10 @@ def test_a_robot_turning_in_place_sees_its_world_command_rotate(env, fns, start)
     # the observed (scaled) command is the world command in the heading frame of the robot
     # after the step
     yaw_now = frames.yaw_of(s.data.qpos[:, 3:7])
-    expected = commands.world_to_local_command(world_cmd, yaw_now)
+    # (with heading commands, the default, the third entry is the target heading 0 and the
+    # yaw-rate command follows from the heading error)
+    resolved = commands.resolve_heading(world_cmd, yaw_now, env.config.commands)
+    expected = commands.world_to_local_command(resolved, yaw_now)
     scale = jnp.asarray(env.config.obs_scales.command)
     observed = s.obs.proprio[:, PROPRIO_SLICES["command"]] / scale
     # the observation noise is off for commands, so this is exact up to float32

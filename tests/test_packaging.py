@@ -43,7 +43,13 @@ DISTRIBUTION = {
     "nbclient": "nbclient",
     "nbformat": "nbformat",
     "jupyter_client": "nbclient",
+    "jax2onnx": "jax2onnx",
+    "onnxruntime": "onnxruntime",
+    "imageio": "imageio",
 }
+
+# Files whose imports need the ``deploy`` extra (ONNX export and playback) beyond ``train``.
+DEPLOY_FILES = ("export.py", "play.py", "test_deploy.py")
 
 
 def _name(requirement: str) -> str:
@@ -119,9 +125,11 @@ def test_the_jax_only_modules_import_only_the_core(module):
 
 def test_the_train_extra_covers_the_package_and_the_examples():
     files = sorted((ROOT / "jaxloco").glob("*.py")) + sorted((ROOT / "examples").glob("*.py"))
-    have = _closure({"train"})
-    missing = {f.name: sorted(_needed(f) - have) for f in files if _needed(f) - have}
-    assert not missing, missing
+    for extras, chosen in (({"train"}, [f for f in files if f.name not in DEPLOY_FILES]),
+                           ({"deploy"}, files)):
+        have = _closure(extras)
+        missing = {f.name: sorted(_needed(f) - have) for f in chosen if _needed(f) - have}
+        assert not missing, (extras, missing)
 
 
 def test_the_makefile_installs_what_the_suite_imports():

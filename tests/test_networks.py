@@ -218,3 +218,71 @@ def test_gaussian_kl_is_nonnegative_and_zero_on_the_diagonal(m0, s0, m1, s1):
     v0, v1 = np.exp(2 * s0.astype(np.float64)), np.exp(2 * s1.astype(np.float64))
     want = np.sum(0.5 * (np.log(v1 / v0) + (v0 + (m0 - m1) ** 2) / v1 - 1.0), axis=-1)
     np.testing.assert_allclose(kl, want, rtol=1e-3, atol=1e-3)
+
+
+# -- the fast paths (issue 12): same parameters, same loss and gradients ----------------------
+
+
+def _ppo_loss_and_grads(encoder, obs, **overrides):
+    """A PPO-shaped scalar of the actor-critic (Gaussian log-likelihood of fixed actions times
+    fixed advantages, plus a value regression) and its gradient, at the shared parameters."""
+    net = make_actor_critic(NetworkConfig(encoder=encoder, **overrides))
+    params = _built(encoder)[1]
+    rng = np.random.default_rng(7)
+    actions = jnp.asarray(rng.normal(size=(*obs.proprio.shape[:-1], 12)), jnp.float32)
+    adv = jnp.asarray(rng.normal(size=obs.proprio.shape[:-1]), jnp.float32)
+    ret = jnp.asarray(rng.normal(size=obs.proprio.shape[:-1]), jnp.float32)
+
+    def loss(p):
+        mean, log_std, value = net.apply(p, obs)
+        logp = networks.gaussian_log_prob(mean, log_std, actions)
+        return -jnp.mean(adv * logp) + jnp.mean(jnp.square(value - ret))
+
+    return jax.jit(jax.value_and_grad(loss))(params)
+
+
+def _rel(a, b) -> float:
+    return float(jnp.linalg.norm(a - b) / jnp.maximum(jnp.linalg.norm(b), 1e-12))
+
+
+@pytest.mark.parametrize("encoder", ["footmap_attention", "attention"])
+def test_folded_attention_has_flax_mhas_parameters_and_gradients(encoder):
+    # law: the folded single-query attention is flax's MHA rewritten, on the same parameter
+    # tree (initialised identically from the same key), to float32 rounding: relative error of
+    # the loss and of every gradient leaf below 1e-5.
+    obs = _obs((16,), seed=3)
+    flax_net = make_actor_critic(NetworkConfig(encoder=encoder, attention_impl="flax"))
+    flax_params = jax.jit(flax_net.init)(jax.random.key(0), _obs((1,)))
+    folded_params = _built(encoder)[1]
+    assert jax.tree.structure(flax_params) == jax.tree.structure(folded_params)
+    for a, b in zip(jax.tree.leaves(flax_params), jax.tree.leaves(folded_params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    ref_loss, ref_grads = _ppo_loss_and_grads(encoder, obs, attention_impl="flax")
+    loss, grads = _ppo_loss_and_grads(encoder, obs)
+    assert abs(float(loss - ref_loss)) <= 1e-5 * abs(float(ref_loss))
+    for path, g, r in zip(jax.tree_util.tree_leaves_with_path(grads),
+                          jax.tree.leaves(grads), jax.tree.leaves(ref_grads), strict=True):
+        if "key" in jax.tree_util.keystr(path[0]) and "bias" in jax.tree_util.keystr(path[0]):
+            # the key bias cancels in the softmax: zero gradient in both forms
+            assert float(jnp.max(jnp.abs(g))) == 0.0 and float(jnp.max(jnp.abs(r))) < 1e-5
+            continue
+        assert _rel(g, r) < 1e-5, (jax.tree_util.keystr(path[0]), _rel(g, r))
+
+
+def test_bfloat16_encoders_stay_within_bfloat16_rounding_of_float32():
+    # bfloat16 has an 8-bit mantissa (relative rounding 2^-8 = 0.4 %): the loss within 1 %, the
+    # whole gradient within 5 % of the float32 reference (norm-wise).
+    obs = _obs((16,), seed=5)
+    ref_loss, ref_grads = _ppo_loss_and_grads("footmap_attention", obs)
+    loss, grads = _ppo_loss_and_grads("footmap_attention", obs, compute_dtype="bfloat16")
+    assert float(loss) != float(ref_loss)  # the encoders really ran in bfloat16
+    assert abs(float(loss - ref_loss)) <= 1e-2 * abs(float(ref_loss))
+    flat = lambda t: jnp.concatenate([x.ravel() for x in jax.tree.leaves(t)])
+    assert _rel(flat(grads), flat(ref_grads)) < 5e-2
+
+
+def test_unknown_attention_impl_and_dtype_name_the_argument():
+    with pytest.raises(ValueError, match="config.attention_impl"):
+        make_actor_critic(NetworkConfig(attention_impl="fast"))
+    with pytest.raises(ValueError, match="config.compute_dtype"):
+        make_actor_critic(NetworkConfig(compute_dtype="float16"))

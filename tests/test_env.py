@@ -7,6 +7,7 @@ MJX step costs about a minute to compile on a 2-core CPU.
 
 import dataclasses
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -215,3 +216,29 @@ def test_reward_terms_sum_to_the_reward(env, fns, start):
 def test_config_rejects_unknown_stability_criterion():
     with pytest.raises(ValueError, match="'stability'"):
         env_lib.EnvConfig(stability="zmp")
+
+
+def test_equal_configs_give_equal_environments_and_one_compilation(env):
+    # law: the environment is data. Two environments built from equal (not identical) configs
+    # have equal tree structures, so a jitted function of the environment traces once for both;
+    # a different config is a different structure.
+    twin = env_lib.LocomotionEnv(env_lib.EnvConfig(terrain=TERRAIN), terrain_key=0)
+    assert twin.config is not env.config
+    assert jax.tree.structure(twin) == jax.tree.structure(env)
+    other = env_lib.LocomotionEnv(env_lib.EnvConfig(terrain=TERRAIN, max_tilt=0.9), terrain_key=0)
+    assert jax.tree.structure(other) != jax.tree.structure(env)
+    chex.clear_trace_counter()
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def ground(e, xy):
+        return terrain.sample_heights(e.grid, xy)
+
+    xy = jnp.zeros((3, 2))
+    ground(env, xy)
+    ground(twin, xy)  # same structure, new leaves: no second trace
+    # passed as an argument the heightfield stays out of the program; closed over, its values
+    # are baked into the program text as a constant
+    as_arg = jax.jit(lambda e, xy: terrain.sample_heights(e.grid, xy)).lower(env, xy).as_text()
+    closed = jax.jit(lambda xy: terrain.sample_heights(env.grid, xy)).lower(xy).as_text()
+    assert len(as_arg) < 0.2 * len(closed), (len(as_arg), len(closed))

@@ -6,10 +6,12 @@ is in the yaw-aligned base frame ``Y_`` (see ``jaxloco.frames``). The level upda
 
 Sub-terrain generators
 ----------------------
-A generator is a pure function ``gen(key, difficulty, *, tile_size, horizontal_scale,
-platform_size, pit_depth, **params) -> (n, n)`` float32 heights, m, ``n = tile_size /
-horizontal_scale``. ``difficulty`` is a scalar in ``[0, 1]`` (clipped), level ``L`` of ``0..9``
-being ``L / 9``; it may be traced (one compilation serves every level). Node ``(a, b)`` of a tile
+A generator is a pure function ``gen(key, difficulty, tile=TileSpec(), **params) -> (n, n)``
+float32 heights, m. ``tile`` (a ``TileSpec``, the same for every generator) holds ``tile_size``,
+``horizontal_scale``, ``platform_size`` and ``pit_depth``; ``n = tile_size / horizontal_scale``.
+(The older form, those four as keywords, still works and warns.) ``difficulty`` is a scalar in
+``[0, 1]`` (clipped), level ``L`` of ``0..9`` being ``L / 9``; it may be traced (one compilation
+serves every level). Node ``(a, b)`` of a tile
 sits at the centre of its ``horizontal_scale``-wide pixel, local coordinates
 ``((a - (n - 1) / 2) * s, (b - (n - 1) / 2) * s)`` from the tile centre, ``a`` along +x. Every
 generator keeps a flat square platform of ``platform_size`` (legged_gym: 3 m) at the tile centre,
@@ -119,6 +121,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import warnings
 import zlib
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -136,6 +139,7 @@ from jaxloco.frames import yaw_to_world_xy
 
 __all__ = [
     "Ramp",
+    "TileSpec",
     "flat",
     "smooth",
     "rough",
@@ -212,6 +216,76 @@ def tile_cells(tile_size: float, horizontal_scale: float) -> int:
     return n
 
 
+@dataclass(frozen=True)
+class TileSpec:
+    """The square tile every generator fills: its size, resolution, spawn platform and pit depth.
+
+    The one argument the sixteen generators share (``gen(key, difficulty, tile, **params)``);
+    ``TerrainConfig.tile`` is the grid's. Frozen and hashable, so a jitted generator closes over
+    it (``functools.partial(gen, tile=spec)``). Checked when made.
+
+    Attributes:
+      tile_size: m, side of the square tile, a whole multiple (>= 2) of ``horizontal_scale``
+        (legged_gym: 8).
+      horizontal_scale: m, node spacing ``s``; the tile has ``n = tile_size / horizontal_scale``
+        nodes per side (the module docstring's "Resolution").
+      platform_size: m, side of the flat spawn platform at the tile's centre, rounded to whole
+        cells, at least one cell and at most the tile (legged_gym: 3).
+      pit_depth: m, depth of the sparse terrains' pits below the platform.
+
+    Raises:
+      ValueError: a tile that is not a whole number of cells, or a platform outside
+        ``[one cell, tile_size]``.
+
+    Example:
+      >>> TileSpec(tile_size=4.0, horizontal_scale=0.1).cells
+      40
+    """
+
+    tile_size: float = 8.0
+    horizontal_scale: float = 0.05
+    platform_size: float = 3.0
+    pit_depth: float = 1.0
+
+    def __post_init__(self):
+        n = tile_cells(self.tile_size, self.horizontal_scale)
+        if not 1 <= round(self.platform_size / self.horizontal_scale) <= n:
+            raise ValueError(
+                f"TileSpec: 'platform_size' {self.platform_size} must be between one cell and "
+                f"'tile_size' {self.tile_size}"
+            )
+
+    @property
+    def cells(self) -> int:
+        """``n``, the tile's nodes per side: ``tile_cells(tile_size, horizontal_scale)``."""
+        return tile_cells(self.tile_size, self.horizontal_scale)
+
+
+_DEFAULT_TILE = TileSpec()
+_TILE_FIELDS = tuple(f.name for f in dataclasses.fields(TileSpec))
+
+
+def _accepts_tile_keywords(gen: Callable[..., jax.Array]) -> Callable[..., jax.Array]:
+    """Let ``gen`` also take the tile's fields as keywords, the generators' signature before
+    ``TileSpec`` (``stones(key, d, tile_size=4.0)``): they replace those fields of ``tile``, with
+    a ``DeprecationWarning``."""
+
+    @functools.wraps(gen)
+    def with_tile_keywords(key, difficulty, tile: TileSpec = _DEFAULT_TILE, **params):
+        fields = {k: params.pop(k) for k in _TILE_FIELDS if k in params}
+        if fields:
+            warnings.warn(
+                f"{gen.__name__}: the keywords {', '.join(fields)} are deprecated; pass "
+                f"tile=TileSpec({', '.join(f'{k}=...' for k in fields)})",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            tile = dataclasses.replace(tile, **fields)
+        return gen(key, difficulty, tile, **params)
+
+    return with_tile_keywords
+
+
 class _Tile(NamedTuple):
     n: int  # nodes per side
     s: float  # horizontal scale, m
@@ -219,16 +293,14 @@ class _Tile(NamedTuple):
     p1: int  # one past the last platform node
 
 
-def _tile(fn: str, tile_size: float, horizontal_scale: float, platform_size: float) -> _Tile:
-    n = tile_cells(tile_size, horizontal_scale)
-    p = round(platform_size / horizontal_scale)
-    if not 1 <= p <= n:
-        raise ValueError(
-            f"{fn}: 'platform_size' {platform_size} must be between one cell and 'tile_size' "
-            f"{tile_size}"
-        )
+def _tile(fn: str, tile: TileSpec) -> _Tile:
+    """The node geometry of a (checked) tile spec; ``fn`` names the generator in errors."""
+    if not isinstance(tile, TileSpec):
+        raise TypeError(f"{fn}: argument 'tile' is a {type(tile).__name__}; expected a TileSpec")
+    n = tile.cells
+    p = round(tile.platform_size / tile.horizontal_scale)
     p0 = (n - p) // 2
-    return _Tile(n, float(horizontal_scale), p0, p0 + p)
+    return _Tile(n, float(tile.horizontal_scale), p0, p0 + p)
 
 
 def _lerp(ramp: Ramp, d: jax.Array) -> jax.Array:
@@ -387,42 +459,37 @@ def _stone_lattice(
 
 
 # ---------------------------------------------------------------------------------------------
-# Generators. Their shared arguments (key, difficulty, tile_size, horizontal_scale,
-# platform_size, pit_depth) are documented once, in _GENERATOR_ARGS after the definitions.
-# Each returns (n, n) float32 heights, m, n = tile_size / horizontal_scale.
+# Generators: gen(key, difficulty, tile, **params) -> (n, n) float32 heights, m,
+# n = tile.cells = tile.tile_size / tile.horizontal_scale.
 # ---------------------------------------------------------------------------------------------
 
 
-def flat(
-    key: jax.Array,
-    difficulty,
-    *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
-) -> jax.Array:
+@_accepts_tile_keywords
+def flat(key: jax.Array, difficulty, tile: TileSpec = _DEFAULT_TILE) -> jax.Array:
     """Zero height everywhere (key and difficulty unused).
+
+    Args:
+      key: PRNG key (unused).
+      difficulty: scalar (unused).
+      tile: the tile's size, resolution and platform (``TileSpec``; it has no pits).
 
     Returns:
       ``(n, n)`` zeros, m.
 
     Example:
-      >>> flat(jax.random.key(0), 0.0, tile_size=1.0, horizontal_scale=0.5, platform_size=0.5).shape
+      >>> flat(jax.random.key(0), 0.0, TileSpec(1.0, 0.5, platform_size=0.5)).shape
       (2, 2)
     """
-    t = _tile("flat", tile_size, horizontal_scale, platform_size)
+    t = _tile("flat", tile)
     return jnp.zeros((t.n, t.n), jnp.float32)
 
 
+@_accepts_tile_keywords
 def smooth(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     slope: Ramp = (0.0, 0.4),
 ) -> jax.Array:
     """A pyramid slope: 0 at the tile's edge, rising (hill) or falling (valley, the key's coin)
@@ -430,25 +497,26 @@ def smooth(
     constant slope.
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution and platform (``TileSpec``; it has no pits).
       slope: m per m, the pyramid's slope magnitude.
 
     Returns:
       ``(n, n)`` heights, m.
     """
-    t = _tile("smooth", tile_size, horizontal_scale, platform_size)
+    t = _tile("smooth", tile)
     d = _clip_difficulty(difficulty)
     (u,) = _draw(key, ())
     return _pyramid_slope(t, _lerp(slope, d), _random_sign(u)).astype(jnp.float32)
 
 
+@_accepts_tile_keywords
 def rough(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     slope: Ramp = (0.0, 0.4),
     amplitude: Ramp = (0.025, 0.075),
     lattice: float = 0.2,
@@ -459,6 +527,9 @@ def rough(
     the platform.
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution and platform (``TileSpec``; it has no pits).
       slope: m per m, the pyramid's slope magnitude (as ``smooth``).
       amplitude: m, half-range of the noise.
       lattice: m, spacing of the noise's nodes.
@@ -467,7 +538,7 @@ def rough(
     Returns:
       ``(n, n)`` heights, m.
     """
-    t = _tile("rough", tile_size, horizontal_scale, platform_size)
+    t = _tile("rough", tile)
     d = _clip_difficulty(difficulty)
     u_sign, u_noise = _draw(key, (), _noise_shape(t, lattice))
     base = _pyramid_slope(t, _lerp(slope, d), _random_sign(u_sign))
@@ -475,21 +546,19 @@ def rough(
     return base + jnp.where(_platform_mask(t), 0.0, noise).astype(jnp.float32)
 
 
-def _stairs(fn, sign, difficulty, tile_size, horizontal_scale, platform_size, step_width, height):
-    t = _tile(fn, tile_size, horizontal_scale, platform_size)
+def _stairs(fn, sign, difficulty, tile, step_width, height):
+    t = _tile(fn, tile)
     d = _clip_difficulty(difficulty)
     k = _stairs_index(t, step_width)
     return (sign * _lerp(height, d) * k).astype(jnp.float32)
 
 
+@_accepts_tile_keywords
 def stairs_up(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     step_width: float = 0.31,
     step_height: Ramp = (0.05, 0.23),
 ) -> jax.Array:
@@ -499,64 +568,48 @@ def stairs_up(
     outside the platform (legged_gym's ``pyramid_stairs_terrain`` with a negative step).
 
     Args:
+      key: PRNG key (unused).
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution and platform (``TileSpec``; it has no pits).
       step_width: m, tread width (rounded to whole cells).
       step_height: m, riser height.
 
     Returns:
       ``(n, n)`` heights, m (``<= 0``).
     """
-    return _stairs(
-        "stairs_up",
-        -1.0,
-        difficulty,
-        tile_size,
-        horizontal_scale,
-        platform_size,
-        step_width,
-        step_height,
-    )
+    return _stairs("stairs_up", -1.0, difficulty, tile, step_width, step_height)
 
 
+@_accepts_tile_keywords
 def stairs_down(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     step_width: float = 0.31,
     step_height: Ramp = (0.05, 0.23),
 ) -> jax.Array:
     """Pyramid stairs descending from the platform (highest) to the tile's edge (height 0).
 
     Args:
+      key: PRNG key (unused).
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution and platform (``TileSpec``; it has no pits).
       step_width: m, tread width (rounded to whole cells).
       step_height: m, riser height.
 
     Returns:
       ``(n, n)`` heights, m (``>= 0``).
     """
-    return _stairs(
-        "stairs_down",
-        1.0,
-        difficulty,
-        tile_size,
-        horizontal_scale,
-        platform_size,
-        step_width,
-        step_height,
-    )
+    return _stairs("stairs_down", 1.0, difficulty, tile, step_width, step_height)
 
 
+@_accepts_tile_keywords
 def discrete(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     height: Ramp = (0.05, 0.25),
     num_rects: int = 20,
     rect_size_range: tuple[float, float] = (1.0, 2.0),
@@ -566,6 +619,9 @@ def discrete(
     earlier ones, on ground at 0.
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution and platform (``TileSpec``; it has no pits).
       height: m, the obstacle height ``h``.
       num_rects: number of rectangles.
       rect_size_range: ``(min, max)`` m, side lengths (rounded to whole cells).
@@ -573,7 +629,7 @@ def discrete(
     Returns:
       ``(n, n)`` heights, m, within ``[-h, h]``.
     """
-    t = _tile("discrete", tile_size, horizontal_scale, platform_size)
+    t = _tile("discrete", tile)
     d = _clip_difficulty(difficulty)
     h = _lerp(height, d)
     u_size, u_pos, u_h = _draw(key, (num_rects, 2), (num_rects, 2), (num_rects,))
@@ -591,18 +647,22 @@ def discrete(
     return _with_platform(t, out)
 
 
+_PAPER_STONES = MappingProxyType(
+    dict(size=(0.92, 0.40), gap=(0.025, 0.20), shift=(0.0, 0.10), height=(0.01, 0.10))
+)
+# The paper's stones table, m: ``stones``' defaults and the stones of S+R, S+SU and S+SD.
+
+
+@_accepts_tile_keywords
 def stones(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
-    size: Ramp = (0.92, 0.40),
-    gap: Ramp = (0.025, 0.20),
-    shift: Ramp = (0.0, 0.10),
-    height: Ramp = (0.01, 0.10),
+    size: Ramp = _PAPER_STONES["size"],
+    gap: Ramp = _PAPER_STONES["gap"],
+    shift: Ramp = _PAPER_STONES["shift"],
+    height: Ramp = _PAPER_STONES["height"],
     narrow_gap: float = 0.04,
     narrow_gap_depth: float = 0.01,
 ) -> jax.Array:
@@ -610,10 +670,13 @@ def stones(
 
     Square stones ``size`` m wide, ``gap`` m apart (both rounded half up to whole cells, the gap
     to at least one), rows along y offset by whole cells uniform in ``[-shift, shift]``, tops
-    uniform in ``[-height, height]``, over a pit at ``-pit_depth``; a gap narrower than
+    uniform in ``[-height, height]``, over a pit at ``-tile.pit_depth``; a gap narrower than
     ``narrow_gap`` (before rounding) is only ``narrow_gap_depth`` deep (module docstring).
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       size: m, stone width.
       gap: m, gap between stones.
       shift: m, the largest row offset.
@@ -627,11 +690,11 @@ def stones(
     Example:
       >>> h = stones(jax.random.key(0), 9 / 9)  # level 9: 8-cell stones, 4-cell gaps at 5 cm
     """
-    t = _tile("stones", tile_size, horizontal_scale, platform_size)
+    t = _tile("stones", tile)
     d = _clip_difficulty(difficulty)
     u_shift, u_top = _draw(key, *_lattice_shapes(_lattice_half(t, size, gap)))
     lat = _stone_lattice(u_shift, u_top, t, d, size, gap, shift, height)
-    floor = _gap_floor(lat, _lerp(gap, d) < narrow_gap, narrow_gap_depth, pit_depth)
+    floor = _gap_floor(lat, _lerp(gap, d) < narrow_gap, narrow_gap_depth, tile.pit_depth)
     return _with_platform(t, jnp.where(lat.on, lat.top, floor))
 
 
@@ -645,14 +708,12 @@ def _gap_floor(lat: _Lattice, narrow: jax.Array, depth: float, pit_depth: float)
     return jnp.where(narrow, shallow, -pit_depth)
 
 
+@_accepts_tile_keywords
 def small_stones(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     size: Ramp = (0.30, 0.15),
     gap: Ramp = (0.05, 0.15),
     shift: Ramp = (0.0, 0.05),
@@ -661,6 +722,9 @@ def small_stones(
     """OOD: ``stones`` with smaller, denser stones (see the module table).
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       size: m, stone width.
       gap: m, gap between stones.
       shift: m, the largest row offset.
@@ -669,24 +733,19 @@ def small_stones(
     Returns:
       ``(n, n)`` heights, m.
     """
-    t = _tile("small_stones", tile_size, horizontal_scale, platform_size)
+    t = _tile("small_stones", tile)
     d = _clip_difficulty(difficulty)
     u_shift, u_top = _draw(key, *_lattice_shapes(_lattice_half(t, size, gap)))
     lat = _stone_lattice(u_shift, u_top, t, d, size, gap, shift, height)
-    return _with_platform(t, jnp.where(lat.on, lat.top, -pit_depth))
+    return _with_platform(t, jnp.where(lat.on, lat.top, -tile.pit_depth))
 
 
-_PAPER_STONES = dict(size=(0.92, 0.40), gap=(0.025, 0.20), shift=(0.0, 0.10), height=(0.01, 0.10))
-
-
+@_accepts_tile_keywords
 def stones_rough(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     amplitude: Ramp = (0.025, 0.075),
     lattice: float = 0.2,
     step: float = 0.005,
@@ -694,6 +753,9 @@ def stones_rough(
     """OOD S+R: the paper's stones with ``rough``'s noise added to the stone tops.
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       amplitude: m, half-range of the noise (as ``rough``).
       lattice: m, spacing of the noise's nodes.
       step: m, the noise is a multiple of it.
@@ -701,107 +763,88 @@ def stones_rough(
     Returns:
       ``(n, n)`` heights, m.
     """
-    t = _tile("stones_rough", tile_size, horizontal_scale, platform_size)
+    t = _tile("stones_rough", tile)
     d = _clip_difficulty(difficulty)
     half = _lattice_half(t, _PAPER_STONES["size"], _PAPER_STONES["gap"])
     u_shift, u_top, u_noise = _draw(key, *_lattice_shapes(half), _noise_shape(t, lattice))
     lat = _stone_lattice(u_shift, u_top, t, d, **_PAPER_STONES)
     noise = _noise(u_noise, t, _lerp(amplitude, d), lattice, step)
-    return _with_platform(t, jnp.where(lat.on, lat.top + noise, -pit_depth))
+    return _with_platform(t, jnp.where(lat.on, lat.top + noise, -tile.pit_depth))
 
 
-def _stones_stairs(
-    fn, sign, key, difficulty, tile_size, horizontal_scale, platform_size, pit_depth, step_height
-):
-    t = _tile(fn, tile_size, horizontal_scale, platform_size)
+def _stones_stairs(fn, sign, key, difficulty, tile, step_height):
+    t = _tile(fn, tile)
     d = _clip_difficulty(difficulty)
     half = _lattice_half(t, _PAPER_STONES["size"], _PAPER_STONES["gap"])
     u_shift, u_top = _draw(key, *_lattice_shapes(half))
     lat = _stone_lattice(u_shift, u_top, t, d, **_PAPER_STONES)
     level = sign * _lerp(step_height, d) * lat.ring
-    return _with_platform(t, jnp.where(lat.on, lat.top, -pit_depth) + level)
+    return _with_platform(t, jnp.where(lat.on, lat.top, -tile.pit_depth) + level)
 
 
+@_accepts_tile_keywords
 def stones_stairs_up(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     step_height: Ramp = (0.05, 0.23),
 ) -> jax.Array:
     """OOD S+SU: the paper's stones, each ring of stones around the centre one ``step_height``
     higher than the ring inside it (the pit follows, ``pit_depth`` below its ring).
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       step_height: m, rise from one ring of stones to the next.
 
     Returns:
       ``(n, n)`` heights, m.
     """
-    return _stones_stairs(
-        "stones_stairs_up",
-        1.0,
-        key,
-        difficulty,
-        tile_size,
-        horizontal_scale,
-        platform_size,
-        pit_depth,
-        step_height,
-    )
+    return _stones_stairs("stones_stairs_up", 1.0, key, difficulty, tile, step_height)
 
 
+@_accepts_tile_keywords
 def stones_stairs_down(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     step_height: Ramp = (0.05, 0.23),
 ) -> jax.Array:
     """OOD S+SD: as ``stones_stairs_up`` but each ring ``step_height`` lower.
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       step_height: m, drop from one ring of stones to the next.
 
     Returns:
       ``(n, n)`` heights, m.
     """
-    return _stones_stairs(
-        "stones_stairs_down",
-        -1.0,
-        key,
-        difficulty,
-        tile_size,
-        horizontal_scale,
-        platform_size,
-        pit_depth,
-        step_height,
-    )
+    return _stones_stairs("stones_stairs_down", -1.0, key, difficulty, tile, step_height)
 
 
+@_accepts_tile_keywords
 def beams(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     width: Ramp = (0.50, 0.20),
     pitch: float = 1.0,
     height: Ramp = (0.0, 0.05),
 ) -> jax.Array:
     """OOD: parallel beams along x, ``width`` m wide (whole cells), ``pitch`` m apart, one centred
     on the tile's centre line, tops uniform in ``[-height, height]``, over a pit at
-    ``-pit_depth``.
+    ``-tile.pit_depth``.
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       width: m, beam width.
       pitch: m, distance between beam centre lines (whole cells, at least two).
       height: m, half-range of the beam tops.
@@ -809,7 +852,7 @@ def beams(
     Returns:
       ``(n, n)`` heights, m.
     """
-    t = _tile("beams", tile_size, horizontal_scale, platform_size)
+    t = _tile("beams", tile)
     d = _clip_difficulty(difficulty)
     nw = _cells(_lerp(width, d), t.s, 1)
     npitch = _static_cells(pitch, t.s, 2)
@@ -821,18 +864,16 @@ def beams(
     (u,) = _draw(key, (2 * half + 1,))
     tops = _signed(u) * _lerp(height, d)
     top = tops[jnp.clip(col + half, 0, 2 * half)]
-    out = jnp.where(on, top, -pit_depth)
+    out = jnp.where(on, top, -tile.pit_depth)
     return _with_platform(t, jnp.broadcast_to(out[None, :], (t.n, t.n)))
 
 
+@_accepts_tile_keywords
 def pallets(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     board: Ramp = (0.15, 0.10),
     slot: Ramp = (0.05, 0.15),
     spacing: Ramp = (0.05, 0.20),
@@ -848,6 +889,9 @@ def pallets(
     uniform draw in ``[0, extra_height]`` m; slots and spacing drop to the ground.
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution and platform (``TileSpec``; it has no pits).
       board: m, width of a top board.
       slot: m, slot between boards.
       spacing: m, gap between pallets.
@@ -858,7 +902,7 @@ def pallets(
     Returns:
       ``(n, n)`` heights, m.
     """
-    t = _tile("pallets", tile_size, horizontal_scale, platform_size)
+    t = _tile("pallets", tile)
     d = _clip_difficulty(difficulty)
     nb = _cells(_lerp(board, d), t.s, 1)
     nsl = _cells(_lerp(slot, d), t.s, 1)
@@ -882,20 +926,18 @@ def pallets(
     return _with_platform(t, out)
 
 
+@_accepts_tile_keywords
 def circles(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     diameter: Ramp = (0.60, 0.30),
     gap: Ramp = (0.05, 0.20),
     jitter: Ramp = (0.0, 0.05),
     height: Ramp = (0.01, 0.08),
 ) -> jax.Array:
-    """OOD: disc stones over a pit at ``-pit_depth``, tops uniform in ``[-height, height]``.
+    """OOD: disc stones over a pit at ``-tile.pit_depth``, tops uniform in ``[-height, height]``.
 
     In whole cells (half up): discs ``diameter`` across (a node is on a disc within
     ``(diameter - 1) / 2 + 1/4`` cells of its centre), on a square lattice of pitch ``diameter +
@@ -903,6 +945,9 @@ def circles(
     axis, capped so that neighbours stay at least one cell apart.
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       diameter: m, disc diameter.
       gap: m, the nominal gap between neighbouring discs.
       jitter: m, the largest per-axis displacement of a disc.
@@ -911,7 +956,7 @@ def circles(
     Returns:
       ``(n, n)`` heights, m.
     """
-    t = _tile("circles", tile_size, horizontal_scale, platform_size)
+    t = _tile("circles", tile)
     d = _clip_difficulty(difficulty)
     nd = _cells(_lerp(diameter, d), t.s, 1)
     ng = _cells(_lerp(gap, d), t.s, 1)
@@ -933,17 +978,15 @@ def circles(
     radius = centre + 0.25
     on = dx * dx + dy * dy <= radius * radius
     tops = _signed(u_top) * _lerp(height, d)
-    return _with_platform(t, jnp.where(on, tops[kx, ky], -pit_depth))
+    return _with_platform(t, jnp.where(on, tops[kx, ky], -tile.pit_depth))
 
 
+@_accepts_tile_keywords
 def pits(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     size: Ramp = (0.10, 0.50),
     depth: Ramp = (0.2, 1.0),
     pitch: float = 1.0,
@@ -954,6 +997,9 @@ def pits(
     (``pit_depth`` is unused: the depth is this terrain's difficulty.)
 
     Args:
+      key: PRNG key of the tile's random draws.
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile (``TileSpec``); its ``pit_depth`` is unused (``depth`` is this terrain's).
       size: m, hole width (at most ``pitch`` less one cell).
       depth: m, hole depth.
       pitch: m, lattice cell size (whole cells, at least two).
@@ -961,7 +1007,7 @@ def pits(
     Returns:
       ``(n, n)`` heights, m.
     """
-    t = _tile("pits", tile_size, horizontal_scale, platform_size)
+    t = _tile("pits", tile)
     d = _clip_difficulty(difficulty)
     npitch = _static_cells(pitch, t.s, 2)
     ns = jnp.minimum(_cells(_lerp(size, d), t.s, 1), npitch - 1)
@@ -978,14 +1024,12 @@ def pits(
     return _with_platform(t, jnp.where(hole, -_lerp(depth, d), 0.0))
 
 
+@_accepts_tile_keywords
 def gaps(
     key: jax.Array,
     difficulty,
+    tile: TileSpec = _DEFAULT_TILE,
     *,
-    tile_size: float = 8.0,
-    horizontal_scale: float = 0.05,
-    platform_size: float = 3.0,
-    pit_depth: float = 1.0,
     width: Ramp = (0.05, 0.30),
     land: float = 1.0,
 ) -> jax.Array:
@@ -994,52 +1038,23 @@ def gaps(
     Key unused.
 
     Args:
+      key: PRNG key (unused).
+      difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
+      tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       width: m, trench width.
       land: m, ground between trenches (whole cells, at least one).
 
     Returns:
       ``(n, n)`` heights, m.
     """
-    t = _tile("gaps", tile_size, horizontal_scale, platform_size)
+    t = _tile("gaps", tile)
     d = _clip_difficulty(difficulty)
     ng = _cells(_lerp(width, d), t.s, 1)
     nl = _static_cells(land, t.s, 1)
     r = _platform_distance(t)
     trench = (r >= 1) & (jnp.mod(r - 1, ng + nl) < ng)
-    return _with_platform(t, jnp.where(trench, -pit_depth, 0.0))
+    return _with_platform(t, jnp.where(trench, -tile.pit_depth, 0.0))
 
-
-_GENERATOR_ARGS = """\
-      key: PRNG key of the tile's random draws.
-      difficulty: scalar in [0, 1] (clipped); every ``Ramp`` parameter is linear in it.
-      tile_size: m, side of the square tile (a multiple of ``horizontal_scale``).
-      horizontal_scale: m, node spacing ``s``; ``n = tile_size / horizontal_scale``.
-      platform_size: m, side of the flat spawn platform at the tile's centre.
-      pit_depth: m, depth of the sparse terrains' pits below the platform.
-"""
-"""The ``Args`` entries every generator shares, added to each generator's docstring below."""
-
-
-def _document_generator(fn):
-    """Put the shared ``_GENERATOR_ARGS`` at the top of ``fn``'s ``Args:`` section (adding one
-    before ``Returns:`` if it has none)."""
-    doc = fn.__doc__
-    if not doc:  # python -OO
-        return fn
-    if "\n    Args:\n" in doc:
-        doc = doc.replace("\n    Args:\n", "\n    Args:\n" + _GENERATOR_ARGS, 1)
-    else:
-        args = "\n    Args:\n" + _GENERATOR_ARGS
-        doc = doc.replace("\n    Returns:\n", args + "\n    Returns:\n", 1)
-    fn.__doc__ = doc
-    return fn
-
-
-for _fn in (flat, smooth, rough, stairs_up, stairs_down, discrete, stones, small_stones,
-            stones_rough, stones_stairs_up, stones_stairs_down, beams, pallets, circles, pits,
-            gaps):
-    _document_generator(_fn)
-del _fn
 
 Generator = Callable[..., jax.Array]
 
@@ -1110,14 +1125,14 @@ class TerrainConfig:
       max_init_level: robots start on levels ``0..max_init_level`` (legged_gym: 5).
     """
 
-    tile_size: float = 8.0
+    tile_size: float = _DEFAULT_TILE.tile_size
     num_levels: int = 10
     types: tuple[str, ...] = TRAINING_TYPES
     proportions: tuple[float, ...] = (0.1, 0.1, 0.2, 0.2, 0.15, 0.25)
-    horizontal_scale: float = 0.05
+    horizontal_scale: float = _DEFAULT_TILE.horizontal_scale
     border_size: float = 25.0
-    platform_size: float = 3.0
-    pit_depth: float = 1.0
+    platform_size: float = _DEFAULT_TILE.platform_size
+    pit_depth: float = _DEFAULT_TILE.pit_depth
     base_depth: float = 1.0
     max_init_level: int = 5
 
@@ -1142,8 +1157,7 @@ class TerrainConfig:
             raise ValueError(
                 f"TerrainConfig: 'max_init_level' {self.max_init_level} must be in [0, num_levels)"
             )
-        tile_cells(self.tile_size, self.horizontal_scale)
-        _tile("TerrainConfig", self.tile_size, self.horizontal_scale, self.platform_size)
+        _ = self.tile  # TileSpec checks itself: whole cells, a platform that fits
         b = self.border_size / self.horizontal_scale
         if self.border_size < 0 or abs(b - round(b)) > 1e-6 * max(1.0, b):
             raise ValueError(
@@ -1152,6 +1166,11 @@ class TerrainConfig:
             )
         _validate.positive("TerrainConfig", "pit_depth", self.pit_depth)
         _validate.positive("TerrainConfig", "base_depth", self.base_depth)
+
+    @property
+    def tile(self) -> TileSpec:
+        """The grid's tile: ``TileSpec(tile_size, horizontal_scale, platform_size, pit_depth)``."""
+        return TileSpec(self.tile_size, self.horizontal_scale, self.platform_size, self.pit_depth)
 
     def difficulty(self, level: int) -> float:
         """Difficulty in ``[0, 1]`` of a level."""
@@ -1242,17 +1261,9 @@ def _name_id(name: str) -> int:
 
 
 @functools.lru_cache(maxsize=64)
-def _batched_generator(
-    name: str, tile_size: float, horizontal_scale: float, platform_size: float, pit_depth: float
-):
-    gen = functools.partial(
-        GENERATORS[name],
-        tile_size=tile_size,
-        horizontal_scale=horizontal_scale,
-        platform_size=platform_size,
-        pit_depth=pit_depth,
-    )
-    return jax.jit(jax.vmap(gen))
+def _batched_generator(name: str, tile: TileSpec):
+    """``(keys (B,), difficulty (B,)) -> (B, n, n)``: terrain ``name`` on ``tile``, jitted."""
+    return jax.jit(jax.vmap(functools.partial(GENERATORS[name], tile=tile)))
 
 
 def tile_key(key: jax.Array, name: str, level: int, copy: int = 0) -> jax.Array:
@@ -1325,7 +1336,7 @@ def build_grid(
     for name in names:
         keys = jnp.stack([tile_key(key, name, v, copies[name]) for v in rows])
         copies[name] += 1
-        gen = _batched_generator(name, config.tile_size, s, config.platform_size, config.pit_depth)
+        gen = _batched_generator(name, config.tile)
         columns.append(gen(keys, difficulty))
     tiles = jnp.stack(columns, axis=1)  # (L, T, n, n)
     num_rows, num_cols = tiles.shape[:2]

@@ -99,7 +99,7 @@ def test_difficulty_traced_one_compilation():
 
     def gen(key, d):
         traces.append(1)
-        return T.stairs_up(key, d, tile_size=2.0, horizontal_scale=0.1, platform_size=0.6)
+        return T.stairs_up(key, d, T.TileSpec(2.0, horizontal_scale=0.1, platform_size=0.6))
 
     f = jax.jit(gen)
     a, b = f(KEY, 0.1), f(KEY, 0.9)
@@ -281,9 +281,7 @@ def test_index_convention_and_tile_placement(every):
     # heights[i, j] is at origin + (i, j) * s; tile (l, t) is centred at ((l+.5) L, (t+.5) L)
     # and holds exactly what its generator makes from tile_key.
     col = every.type_names.index("gaps")
-    ref = T.gaps(
-        T.tile_key(KEY, "gaps", 2), 1.0, tile_size=4.0, horizontal_scale=0.1, platform_size=1.0
-    )
+    ref = T.gaps(T.tile_key(KEY, "gaps", 2), 1.0, CFG.tile)
     np.testing.assert_array_equal(T.tile_heights(every, 2, col), ref)
     b = round(CFG.border_size / S)
     i, j = b + 2 * N + 3, b + col * N + 5
@@ -555,7 +553,7 @@ def test_a_foot_resting_over_a_level0_gap_stays_within_1cm_of_the_stone_tops():
     import mujoco
 
     s = 0.05
-    h = np.asarray(T.stones(jax.random.key(3), 0.0, tile_size=3.0, platform_size=0.05))
+    h = np.asarray(T.stones(jax.random.key(3), 0.0, T.TileSpec(tile_size=3.0, platform_size=0.05)))
     gaps = np.argwhere(h < h.max() - 0.015)  # gap nodes (stone tops are within +-1 cm)
     i, j = gaps[len(gaps) // 2]
     lo_top = min(h[a, b] for a in range(i - 1, i + 2) for b in range(j - 1, j + 2)

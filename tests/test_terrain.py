@@ -7,6 +7,7 @@ Most tests read one module-wide grid of every terrain at difficulties 0, 0.5 and
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import chex
@@ -162,12 +163,22 @@ def test_obstacle_height_grows_with_difficulty(every):
 def test_stone_gap_grows_and_size_shrinks(every, name):
     gaps, sizes = [], []
     for level in range(3):
-        pit = pit_mask(tile(every, name, level), name)
+        pit = pit_mask(layout_tile(every, name, level), name)
         gaps.append(min(inner_runs(pit, True)))
         sizes.append(max(inner_runs(pit, False)))
     assert gaps[0] < gaps[2] and gaps == sorted(gaps)
     assert sizes[0] > sizes[2] and sizes == sorted(sizes, reverse=True)
     assert gaps[0] >= 1
+
+
+def layout_tile(every, name, level):
+    """The tile of ``every``, or for ``stones`` the same tile with every gap a pit
+    (``narrow_gap=0``): the lattice laws read stones and gaps from pits, and level 0's narrow gaps
+    are shallow (``test_narrow_gaps_lower_only_the_gap_nodes``)."""
+    if name != "stones":
+        return tile(every, name, level)
+    key = T.tile_key(KEY, name, level)
+    return np.asarray(T.stones(key, DIFFICULTY[level], CFG.tile, narrow_gap=0.0))
 
 
 def pit_mask(h, name):
@@ -222,7 +233,8 @@ def test_stones_match_paper_table(level):
     shift = 0.10 * level / 9
     height = 0.01 + (0.10 - 0.01) * level / 9
     s, n = 0.05, 160
-    h = np.asarray(jax.jit(T.stones)(KEY, level / 9))
+    # The lattice read with every gap a pit (narrow_gap=0); narrow gaps are tested below.
+    h = np.asarray(jax.jit(functools.partial(T.stones, narrow_gap=0.0))(KEY, level / 9))
     p0 = (n - 60) // 2
     stone = h > -0.5
     labels, count = ndimage.label(stone)
@@ -545,6 +557,23 @@ def test_narrow_gaps_are_shallow_and_wide_gaps_are_pits():
     for level, shallow in ((0, True), (1, False), (9, False)):
         h = np.asarray(T.stones(jax.random.key(3), level / 9))
         assert (h.min() > -0.05) == shallow, (level, h.min())
+
+
+@pytest.mark.parametrize("level", [0, 9])
+def test_narrow_gaps_lower_only_the_gap_nodes(level):
+    # The narrow-gap floor changes the gaps and nothing else: the stones are those of the lattice
+    # with every gap a pit, and a gap node lies below every stone node around it.
+    h = np.asarray(T.stones(KEY, level / 9))
+    h_pit = np.asarray(T.stones(KEY, level / 9, narrow_gap=0.0))
+    stone = h_pit > -0.5
+    np.testing.assert_array_equal(h[stone], h_pit[stone])
+    highest_stone_around = ndimage.maximum_filter(np.where(stone, h_pit, -np.inf), size=3)
+    gap = ~stone & np.isfinite(highest_stone_around)
+    assert gap.any() and (h[gap] < highest_stone_around[gap]).all()
+    if level == 0:  # gap 2.5 cm < narrow_gap: 1 cm below the lowest top around
+        assert h[~stone].min() > -0.05
+    else:
+        np.testing.assert_array_equal(h, h_pit)
 
 
 def test_a_foot_resting_over_a_level0_gap_stays_within_1cm_of_the_stone_tops():

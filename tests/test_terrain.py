@@ -6,9 +6,13 @@ Most tests read one module-wide grid of every terrain at difficulties 0, 0.5 and
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import functools
+import importlib
+import inspect
 import math
+import textwrap
 
 import chex
 import hypothesis.extra.numpy as hnp
@@ -601,3 +605,121 @@ def test_a_foot_resting_over_a_level0_gap_stays_within_1cm_of_the_stone_tops():
     bottom = data.qpos[2] - 0.02
     assert abs(data.qvel[2]) < 0.05  # at rest
     assert bottom > lo_top - 0.01, (bottom, lo_top)
+
+
+# -- the shared tile spec (issue 14) ---------------------------------------------------------
+
+
+def test_every_generator_takes_one_tile_spec():
+    # The four geometry keywords are no longer repeated: each generator is (key, difficulty,
+    # tile, *, its own parameters), tile defaulting to TileSpec().
+    for name, gen in T.GENERATORS.items():
+        params = inspect.signature(gen).parameters
+        assert list(params)[:3] == ["key", "difficulty", "tile"], name
+        assert params["tile"].default == T.TileSpec(), name
+        assert not {"tile_size", "horizontal_scale", "platform_size", "pit_depth"} & set(params)
+        assert all(p.kind is p.KEYWORD_ONLY for p in list(params.values())[3:]), name
+
+
+@pytest.mark.parametrize("name", ALL_TYPES)
+def test_the_old_keywords_still_work_and_warn(name):
+    gen = T.GENERATORS[name]
+    key = T.tile_key(KEY, name, 1)
+    spec = T.TileSpec(tile_size=2.0, horizontal_scale=0.1, platform_size=0.6, pit_depth=0.7)
+    with pytest.deprecated_call(match="tile=TileSpec"):
+        old = gen(key, 0.7, tile_size=2.0, horizontal_scale=0.1, platform_size=0.6, pit_depth=0.7)
+    np.testing.assert_array_equal(old, gen(key, 0.7, spec))
+    with pytest.deprecated_call():  # a keyword replaces that field of tile; the rest stay
+        np.testing.assert_array_equal(gen(key, 0.7, spec, pit_depth=1.0),
+                                      gen(key, 0.7, dataclasses.replace(spec, pit_depth=1.0)))
+
+
+def test_tile_spec_checks_itself_and_generators_check_their_tile():
+    assert T.TileSpec().cells == 160 and T.TileSpec(4.0, 0.1).cells == 40
+    with pytest.raises(ValueError, match="multiple"):
+        T.TileSpec(tile_size=8.03)
+    with pytest.raises(ValueError, match="'platform_size' 0.0"):
+        T.TileSpec(platform_size=0.0)
+    with pytest.raises(ValueError, match="'platform_size' 9.0"):
+        T.TileSpec(platform_size=9.0)
+    with pytest.raises(TypeError, match="stones: argument 'tile' is a TerrainConfig"):
+        T.stones(KEY, 0.0, CFG)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        T.TileSpec().tile_size = 4.0
+
+
+def test_config_tile_is_the_grids_tile_and_shares_its_defaults():
+    assert CFG.tile == T.TileSpec(4.0, 0.1, platform_size=1.0, pit_depth=1.0)
+    assert T.TRAINING.tile == T.TileSpec()  # one source for the defaults
+    for f in dataclasses.fields(T.TileSpec):
+        assert getattr(T.TerrainConfig(), f.name) == f.default
+    with pytest.raises(ValueError, match="platform_size"):
+        T.TerrainConfig(platform_size=0.0)
+
+
+def test_generator_docstrings_are_the_written_ones():
+    # Nothing edits a docstring at import: each generator's __doc__ is the one in its source,
+    # and it documents the shared arguments itself.
+    for name, gen in T.GENERATORS.items():
+        (node,) = ast.parse(textwrap.dedent(inspect.getsource(gen))).body
+        assert gen.__doc__ == ast.get_docstring(node, clean=False), name
+        for arg in ("key:", "difficulty:", "tile:"):
+            assert f"\n      {arg}" in gen.__doc__, (name, arg)
+
+
+# -- the layout: one stage per private module, terrain.py the public face ---------------------
+
+STAGES = ("_terrain_generators", "_terrain_grid", "_terrain_sampling", "_terrain_mujoco")
+# What each stage may import of the others (DESIGN.md: imports point down only).
+MAY_IMPORT = {
+    "_terrain_generators": set(),
+    "_terrain_grid": {"_terrain_generators"},
+    "_terrain_sampling": {"_terrain_grid"},
+    "_terrain_mujoco": {"_terrain_grid"},
+}
+
+
+def _module_tree(stage):
+    return ast.parse(inspect.getsource(importlib.import_module(f"jaxloco.{stage}")))
+
+
+@pytest.mark.parametrize("stage", STAGES)
+def test_each_stage_imports_only_the_stages_before_it_and_no_mujoco(stage):
+    tree = _module_tree(stage)
+    top = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)]
+    names = {a.name for n in top if isinstance(n, ast.Import) for a in n.names}
+    names |= {n.module for n in top if isinstance(n, ast.ImportFrom) and n.module}
+    stages = {m.split(".")[-1] for m in names if m.startswith("jaxloco._terrain")}
+    assert stages == MAY_IMPORT[stage], (stage, stages)
+    assert not {m for m in names if m.split(".")[0] in ("mujoco", "flax", "optax")}, names
+
+
+def _defined_names(tree):
+    """Top-level public names a module defines -> whether a string literal follows (constants)."""
+    out = {}
+    for i, node in enumerate(tree.body):
+        if isinstance(node, ast.FunctionDef | ast.ClassDef):
+            out[node.name] = True
+            continue
+        targets = []
+        if isinstance(node, ast.Assign):
+            targets = [t.id for t in node.targets if isinstance(t, ast.Name)]
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            targets = [node.target.id]
+        nxt = tree.body[i + 1] if i + 1 < len(tree.body) else None
+        doc = isinstance(nxt, ast.Expr) and isinstance(getattr(nxt, "value", None), ast.Constant)
+        out.update({t: doc for t in targets})
+    return {n: d for n, d in out.items() if not n.startswith("_")}
+
+
+def test_terrain_reexports_every_public_name_of_its_stages_and_each_constant_is_documented():
+    # test_api_docs reads constant docstrings from terrain.py's own source, where the names are
+    # now imported: check them where they are assigned.
+    seen = {}
+    for stage in STAGES:
+        mod = importlib.import_module(f"jaxloco.{stage}")
+        for name, documented in _defined_names(_module_tree(stage)).items():
+            assert name in T.__all__ and getattr(T, name) is getattr(mod, name), (stage, name)
+            assert documented, f"{stage}.{name}: constant without a docstring"
+            seen[name] = stage
+    assert set(T.__all__) == set(seen) | {"update_levels"}

@@ -21,11 +21,9 @@ import argparse
 import shutil
 from pathlib import Path
 
-import jax
 import jax.numpy as jnp
-import orbax.checkpoint as ocp
 
-from jaxloco import training
+from jaxloco import checkpoint, training
 from jaxloco.env import NUM_PRIVILEGED
 from jaxloco.observation import PROPRIO_DIM, SCAN_SHAPE, Observation
 
@@ -40,20 +38,13 @@ def export(run_dir: Path, out_dir: Path, step: int | None = None) -> int:
         footmap=jnp.zeros((*SCAN_SHAPE, 4)),
         privileged=jnp.zeros(NUM_PRIVILEGED),
     )
-    state, got = training.restore_train_state(run_dir, ppo, obs, step)
+    state, got = checkpoint.restore_train_state(run_dir, ppo, obs, step)
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("config.json", "metrics.jsonl", "learning_curve.png"):
         if (run_dir / name).exists():
             shutil.copy(run_dir / name, out_dir / name)
-    manager = training.checkpoint_manager(out_dir, keep=1)
-    manager.save(
-        got,
-        args=ocp.args.Composite(
-            train_state=ocp.args.StandardSave(training._to_savable(jax.device_get(state))),
-            meta=ocp.args.JsonSave({"exported_from": str(run_dir), "step": got}),
-        ),
-    )
-    manager.wait_until_finished()
+    checkpoint.save_policy(out_dir, state, got, obs_example=obs,
+                           meta={"exported_from": str(run_dir)})
     return got
 
 

@@ -232,11 +232,12 @@ def load_policy(run_dir: str | Path, obs_example, step: int | None = None,
     Returns:
       The :class:`Policy`.
     """
-    from jaxloco import training
+    from jaxloco import checkpoint
+    from jaxloco import config as config_lib
 
-    config = training.load_config(run_dir)
+    config = config_lib.load_config(run_dir)
     ppo = _ppo_for(config.network, config.ppo)
-    state, got = training.restore_train_state(run_dir, ppo, obs_example, step)
+    state, got = checkpoint.restore_train_state(run_dir, ppo, obs_example, step)
     name = name or (Path(run_dir).name + (f"@{got}" if step is not None else ""))
     return Policy(name, ppo.mode, state)
 

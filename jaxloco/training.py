@@ -1,11 +1,9 @@
-"""Training: the config and its presets, the jitted PPO iteration, and the host loop around it.
+"""Training: the jitted PPO iteration and the host loop around it (STYLE.md, habit 8).
 
-Three layers, kept apart (STYLE.md, habit 8):
+The config lives in :mod:`jaxloco.config` (:class:`TrainConfig`, :data:`PRESETS`, overrides,
+JSON) and the checkpoint format in :mod:`jaxloco.checkpoint`; their names are re-exported here
+(``training.TrainConfig``, ``training.load_config``, ``training.restore_train_state``, ...).
 
-* :class:`TrainConfig` and :data:`PRESETS` (``"cpu"``, ``"flat"``, ``"paper"``) are the one source
-  of truth for an experiment; :func:`apply_overrides` changes fields by dotted name
-  (``"env.stability=com"``), :func:`config_to_dict` / :func:`config_from_dict` write and read it
-  as JSON.
 * :func:`make_train_iteration` builds ONE jitted function ``(carry, key) -> (carry, metrics)``:
   a ``lax.scan`` of ``rollout_steps`` vmapped environment steps for every robot, the
   :class:`~jaxloco.ppo.Rollout`, then ``ppo.update``. It is generic over the environment: anything
@@ -38,23 +36,22 @@ runs the same program with the same seed (the initial carry is created inside ``
 output sharding, so no host data has to be scattered), orbax writes the checkpoint cooperatively,
 and only process 0 writes logs. Not testable on one machine.
 
-Checkpoints (orbax ``CheckpointManager`` under ``run_dir/checkpoints``; it writes each step to a
-temporary directory and renames it, so a checkpoint is either complete or absent; the last
+Checkpoints (:mod:`jaxloco.checkpoint`: orbax under ``run_dir/checkpoints``, each step written
+to a temporary directory and renamed, so a checkpoint is either complete or absent; the last
 ``keep_checkpoints`` are kept). A checkpoint holds the whole :class:`TrainCarry` (train state,
 every robot's environment state and running episode statistics) and the number of iterations
 done; the key of iteration ``i`` is ``fold_in(PRNGKey(seed), i)``, so ``resume=True`` continues
-exactly as an uninterrupted run would (``test_resume_gives_the_same_next_iteration``).
+exactly as an uninterrupted run would (``test_resume_gives_the_same_next_iteration``). A damaged
+newest checkpoint is skipped for the newest intact one (one line says which and why).
 """
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import json
 import math
+import shutil
 import time
-import types
-import typing
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -65,30 +62,59 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from jaxloco import commands as commands_lib
-from jaxloco import randomization as randomization_lib
-from jaxloco import terrain as terrain_lib
-from jaxloco.env import EnvConfig, LocomotionEnv
-from jaxloco.networks import NetworkConfig, make_actor_critic
-from jaxloco.ppo import (
-    ENTROPY_COEF_BY_STAGE,
-    PPO,
-    PPOConfig,
-    TrainState,
-    make_ppo,
-    rollout_from_outputs,
+from jaxloco.checkpoint import (
+    CheckpointError,
+    _to_savable,  # noqa: F401 - examples/export_policy.py used it from here before
+    checkpoint_manager,
+    checkpoint_steps,
+    observation_spec,
+    restore_carry,
+    restore_train_state,
+    save_carry,
+    save_policy,
 )
+from jaxloco.config import (
+    PRESETS,
+    ConfigError,
+    ConfigFileError,
+    TrainConfig,
+    apply_overrides,
+    config_changes,
+    config_from_dict,
+    config_to_dict,
+    load_config,
+    parse_cli,
+    save_config,
+)
+from jaxloco.env import LocomotionEnv
+from jaxloco.networks import make_actor_critic
+from jaxloco.ppo import PPO, TrainState, make_ppo, rollout_from_outputs
 
 __all__ = [
+    # jaxloco.config
     "TrainConfig",
     "PRESETS",
-    "TrainCarry",
-    "TrainResult",
+    "ConfigError",
+    "ConfigFileError",
+    "parse_cli",
     "apply_overrides",
     "config_to_dict",
     "config_from_dict",
+    "config_changes",
     "save_config",
     "load_config",
+    # jaxloco.checkpoint
+    "CheckpointError",
+    "checkpoint_manager",
+    "checkpoint_steps",
+    "observation_spec",
+    "save_carry",
+    "restore_carry",
+    "save_policy",
+    "restore_train_state",
+    # this module
+    "TrainCarry",
+    "TrainResult",
     "make_mesh",
     "carry_sharding",
     "make_env",
@@ -97,348 +123,11 @@ __all__ = [
     "init_carry",
     "make_train_iteration",
     "flatten_metrics",
-    "checkpoint_manager",
-    "restore_train_state",
     "train",
 ]
 
 DATA_AXIS = "data"
 """Name of the mesh axis the robots are split over."""
-
-
-# --------------------------------------------------------------------------------------------
-# Config and presets
-# --------------------------------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class TrainConfig:
-    """One training run; defaults are the paper's (4096 robots, 24 steps, its PPO table).
-
-    Attributes:
-      num_envs: robots simulated in parallel (B); divisible by the device count.
-      rollout_steps: control steps per robot per iteration (T, 24).
-      iterations: PPO iterations (rollout + update) in the run.
-      seed: seed of the network initialisation, the robots and the iteration keys.
-      terrain_seed: seed of the terrain grid (evaluation uses another one by default).
-      env: the environment.
-      network: the actor-critic.
-      ppo: PPO hyper-parameters of stage 1.
-      stage2_iteration: iteration at which the paper's stage 2 starts (entropy coefficient
-        ``stage2_entropy_coef``, everything else unchanged); ``None``: no stage 2.
-      stage2_entropy_coef: the stage-2 entropy coefficient (0.002, the paper).
-      checkpoint_every: iterations between checkpoints (and one at the end).
-      keep_checkpoints: checkpoints kept on disk (the newest).
-      log_every: iterations between console summaries and progress-bar updates (metrics are
-        written to ``metrics.jsonl`` and TensorBoard every iteration).
-      randomize_from_stage: domain randomization (``env.randomization``) and observation noise
-        (``env.noise``) are on from this stage; before it the robot is nominal and its
-        observations exact. 2 (default): the paper adds noise and randomization "during the
-        fine-tuning stage"; 1: from the first iteration.
-      random_episode_start: start each robot's first episode at a random step count in
-        ``[0, episode length)`` (legged_gym's ``init_at_random_ep_len``), so that time-outs,
-        command resampling and curriculum moves do not happen to every robot at once.
-    """
-
-    num_envs: int = 4096
-    rollout_steps: int = 24
-    iterations: int = 15000
-    seed: int = 0
-    terrain_seed: int = 0
-    env: EnvConfig = EnvConfig()
-    network: NetworkConfig = NetworkConfig()
-    ppo: PPOConfig = PPOConfig()
-    stage2_iteration: int | None = None
-    stage2_entropy_coef: float = ENTROPY_COEF_BY_STAGE[2]
-    checkpoint_every: int = 500
-    keep_checkpoints: int = 3
-    log_every: int = 1
-    randomize_from_stage: int = 2
-    random_episode_start: bool = True
-
-    def __post_init__(self) -> None:
-        for name in ("num_envs", "rollout_steps", "iterations", "checkpoint_every",
-                     "keep_checkpoints", "log_every"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and value > 0):
-                raise ValueError(
-                    f"TrainConfig: argument '{name}' must be an int > 0; got {value!r}"
-                )
-        if self.randomize_from_stage not in (1, 2):
-            raise ValueError(
-                f"TrainConfig: argument 'randomize_from_stage' must be 1 or 2; "
-                f"got {self.randomize_from_stage!r}"
-            )
-        if self.stage2_iteration is not None and self.stage2_iteration < 0:
-            raise ValueError(
-                f"TrainConfig: argument 'stage2_iteration' must be >= 0 or None; "
-                f"got {self.stage2_iteration!r}"
-            )
-        if (self.num_envs * self.rollout_steps) % self.ppo.num_minibatches:
-            raise ValueError(
-                f"TrainConfig: num_envs x rollout_steps = {self.num_envs} x {self.rollout_steps} "
-                f"is not divisible by ppo.num_minibatches = {self.ppo.num_minibatches}"
-            )
-
-    @property
-    def steps_per_iteration(self) -> int:
-        """Environment steps (robot control steps) per iteration, ``T * B``."""
-        return self.num_envs * self.rollout_steps
-
-
-_CPU_TERRAIN = terrain_lib.FLAT
-
-PRESETS: dict[str, TrainConfig] = {
-    # The README's main command: a few minutes on 2 CPU cores. 64 robots on one flat tile, only
-    # the feet collide with the ground (10x faster MJX contacts on a CPU than feet+legs), no
-    # domain randomization and no observation noise, the paper's MLP baseline encoder (flattened
-    # heightmap; the footmap_attention encoder even at d = 16 makes an iteration 3.5x slower
-    # here) with [128, 64] MLPs, learning rate 1e-3 (rsl_rl's default; the paper's 1e-4 moves
-    # too little in a few hundred iterations). Shows the reward rising, not a finished gait.
-    "cpu": TrainConfig(
-        num_envs=64,
-        iterations=300,
-        env=EnvConfig(
-            terrain=_CPU_TERRAIN,
-            terrain_collision="feet",
-            randomization=randomization_lib.NO_RANDOMIZATION,
-            noise=None,
-        ),
-        network=NetworkConfig(encoder="mlp", policy_hidden=(128, 64), critic_hidden=(128, 64)),
-        ppo=PPOConfig(learning_rate=1e-3),
-        checkpoint_every=50,
-        log_every=10,
-    ),
-    # Walking on flat ground (a GPU, 4096 robots): legged_gym learns this in minutes.
-    "flat": TrainConfig(
-        num_envs=4096,
-        iterations=300,
-        env=EnvConfig(terrain=terrain_lib.FLAT),
-        checkpoint_every=50,
-        randomize_from_stage=1,
-    ),
-    # The paper: 4096 robots, the six-terrain curriculum, its PPO table, two entropy stages.
-    # The paper gives no iteration counts (25 h on an RTX 4090); 15000 + the switch at 10000 are
-    # ours.
-    "paper": TrainConfig(
-        num_envs=4096,
-        iterations=15000,
-        env=EnvConfig(terrain=terrain_lib.TRAINING),
-        ppo=PPOConfig.for_stage(1),
-        stage2_iteration=10000,
-        stage2_entropy_coef=ENTROPY_COEF_BY_STAGE[2],
-        checkpoint_every=500,
-    ),
-}
-"""Named experiments; start from one and override fields (:func:`apply_overrides`)."""
-
-
-# -- overrides --------------------------------------------------------------------------------
-
-# Modules whose upper-case constants may be named as the value of a config section, e.g.
-# ``env.terrain=TEST`` or ``env.randomization=NO_RANDOMIZATION``.
-_PRESET_MODULES = (terrain_lib, randomization_lib, commands_lib)
-
-
-def _field_names(obj) -> list[str]:
-    return [f.name for f in dataclasses.fields(obj)]
-
-
-def _parse_literal(text: str):
-    low = text.strip().lower()
-    if low in ("none", "null"):
-        return None
-    if low in ("true", "false"):
-        return low == "true"
-    try:
-        return ast.literal_eval(text)
-    except (ValueError, SyntaxError):
-        return text
-
-
-def _as_tuple(value):
-    if isinstance(value, list | tuple):
-        return tuple(_as_tuple(v) for v in value)
-    return value
-
-
-def _coerce(current, value, key: str):
-    """``value`` converted to the type of ``current`` (the field's present value)."""
-    bad = ValueError(
-        f"config override '{key}': got {value!r}, expected a {type(current).__name__} like "
-        f"{current!r}"
-    )
-    if value is None or current is None:
-        return _as_tuple(value)
-    if isinstance(current, bool):
-        if not isinstance(value, bool):
-            raise bad
-        return value
-    if isinstance(current, int):
-        if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
-            raise bad
-        return int(value)
-    if isinstance(current, float):
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise bad
-        return float(value)
-    if isinstance(current, str):
-        return value if isinstance(value, str) else str(value)
-    if isinstance(current, tuple):
-        return _as_tuple(value) if isinstance(value, list | tuple) else (value,)
-    return value
-
-
-def _section_preset(current, text: str, key: str):
-    for module in _PRESET_MODULES:
-        obj = getattr(module, text, None)
-        if isinstance(obj, type(current)):
-            return obj
-    raise ValueError(
-        f"config override '{key}': {text!r} is not a preset of {type(current).__name__} "
-        f"(name a constant such as terrain.TEST or randomization.NO_RANDOMIZATION, or set its "
-        f"fields: {key}.<field>=...; fields: {_field_names(current)})"
-    )
-
-
-def _set_path(obj, path: list[str], text: str, key: str):
-    if not dataclasses.is_dataclass(obj):
-        raise ValueError(f"config override '{key}': {type(obj).__name__} is not a config section")
-    name = path[0]
-    names = _field_names(obj)
-    if name not in names:
-        raise ValueError(
-            f"config override '{key}': unknown field {name!r} of {type(obj).__name__}; "
-            f"its fields are {names}"
-        )
-    current = getattr(obj, name)
-    if len(path) > 1:
-        if current is None:
-            raise ValueError(f"config override '{key}': {name!r} is None; set it as a whole")
-        return dataclasses.replace(obj, **{name: _set_path(current, path[1:], text, key)})
-    if dataclasses.is_dataclass(current):
-        value = None if _parse_literal(text) is None else _section_preset(current, text, key)
-    else:
-        value = _coerce(current, _parse_literal(text), key)
-    return dataclasses.replace(obj, **{name: value})
-
-
-def apply_overrides(config: TrainConfig, overrides: Sequence[str]) -> TrainConfig:
-    """``config`` with fields set by dotted name, e.g. ``["num_envs=256", "env.stability=com"]``.
-
-    Values are Python literals (``[128, 64]``, ``1e-3``, ``True``/``true``, ``None``/``none``) or
-    bare strings (``cop``); each is converted to the type of the field's current value (lists to
-    tuples). A config section (a nested dataclass) takes the name of a preset constant of
-    ``jaxloco.terrain``, ``jaxloco.randomization`` or ``jaxloco.commands``
-    (``env.terrain=TEST``, ``env.randomization=NO_RANDOMIZATION``) or ``None``.
-
-    Args:
-      config: the starting config (e.g. a :data:`PRESETS` entry).
-      overrides: ``"dotted.name=value"`` strings, applied in order.
-
-    Returns:
-      The new (validated) config.
-
-    Raises:
-      ValueError: a malformed item, an unknown field (the message names it and lists the
-        section's fields), a value of the wrong type, or a value the config's checks reject.
-
-    Example::
-
-        cfg = apply_overrides(PRESETS["paper"], ["num_envs=256", "network.encoder=mlp"])
-    """
-    for item in overrides:
-        if "=" not in item:
-            raise ValueError(f"config override {item!r} is not of the form dotted.name=value")
-        key, text = item.split("=", 1)
-        key = key.strip()
-        if not key or any(not part for part in key.split(".")):
-            raise ValueError(f"config override {item!r} has an empty field name")
-        config = _set_path(config, key.split("."), text.strip(), key)
-    return config
-
-
-# -- JSON --------------------------------------------------------------------------------------
-
-
-def config_to_dict(config) -> dict:
-    """A config dataclass (nested) as JSON-ready dicts and lists.
-
-    Args:
-      config: a (possibly nested) config dataclass instance, e.g. a :class:`TrainConfig`.
-
-    Returns:
-      A dict of its fields; nested dataclasses become dicts, tuples become lists.
-    """
-    return json.loads(json.dumps(dataclasses.asdict(config)))
-
-
-def _dataclass_in_hint(hint) -> type | None:
-    if dataclasses.is_dataclass(hint):
-        return hint
-    if isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union:
-        for arg in typing.get_args(hint):
-            if dataclasses.is_dataclass(arg):
-                return arg
-    return None
-
-
-def _from_json(cls: type, data: dict, where: str):
-    hints = typing.get_type_hints(cls)
-    default = cls()
-    unknown = sorted(set(data) - set(_field_names(default)))
-    if unknown:
-        raise ValueError(f"config_from_dict: unknown fields {unknown} in {where or cls.__name__}")
-    kwargs = {}
-    for name, value in data.items():
-        current = getattr(default, name)
-        sub = _dataclass_in_hint(hints.get(name))
-        if isinstance(value, dict) and sub is not None:
-            kwargs[name] = _from_json(sub, value, f"{where}.{name}" if where else name)
-        else:
-            kwargs[name] = _as_tuple(value) if isinstance(current, tuple) or value is None \
-                or isinstance(value, list) else value
-    return cls(**kwargs)
-
-
-def config_from_dict(data: dict) -> TrainConfig:
-    """Inverse of :func:`config_to_dict` for a :class:`TrainConfig`.
-
-    Args:
-      data: a dict as written by :func:`config_to_dict` (fields left out keep their defaults).
-
-    Returns:
-      The :class:`TrainConfig`.
-
-    Raises:
-      ValueError: a field the current :class:`TrainConfig` does not have (named).
-    """
-    return _from_json(TrainConfig, data, "")
-
-
-def save_config(config: TrainConfig, path: str | Path) -> None:
-    """Write ``config`` as indented JSON to ``path``.
-
-    Args:
-      config: the training configuration.
-      path: the JSON file to write (overwritten).
-    """
-    Path(path).write_text(json.dumps(config_to_dict(config), indent=2) + "\n")
-
-
-def load_config(path: str | Path) -> TrainConfig:
-    """Read a :class:`TrainConfig` from a JSON file or from a run directory's ``config.json``.
-
-    Args:
-      path: a JSON file (from :func:`save_config`) or a run directory.
-
-    Returns:
-      The :class:`TrainConfig` (see :func:`config_from_dict`).
-    """
-    path = Path(path)
-    if path.is_dir():
-        path = path / "config.json"
-    return config_from_dict(json.loads(path.read_text()))
 
 
 # --------------------------------------------------------------------------------------------
@@ -808,149 +497,6 @@ class _EnvBound:
 
 
 # --------------------------------------------------------------------------------------------
-# Checkpoints
-# --------------------------------------------------------------------------------------------
-
-
-def _is_key(x) -> bool:
-    return jnp.issubdtype(x.dtype, jax.dtypes.prng_key)
-
-
-def _leaf_name(i: int) -> str:
-    return f"leaf_{i:05d}"
-
-
-def _to_savable(tree) -> dict[str, jax.Array]:
-    """The non-empty leaves of ``tree`` by flat index (typed PRNG keys as their raw data).
-
-    orbax refuses zero-size arrays (``mjx.Data`` has several) and stores plain arrays only; the
-    tree structure comes back from the abstract tree at restore time.
-    """
-    leaves = jax.tree.leaves(tree)
-    return {_leaf_name(i): (jax.random.key_data(x) if _is_key(x) else x)
-            for i, x in enumerate(leaves) if math.prod(x.shape) > 0}
-
-
-def _savable_target(abstract, shardings) -> dict[str, jax.ShapeDtypeStruct]:
-    leaves, sh = jax.tree.leaves(abstract), jax.tree.leaves(shardings)
-    out = {}
-    for i, (x, s) in enumerate(zip(leaves, sh, strict=True)):
-        if math.prod(x.shape) > 0:
-            raw = jax.eval_shape(jax.random.key_data, x) if _is_key(x) else x
-            out[_leaf_name(i)] = jax.ShapeDtypeStruct(raw.shape, raw.dtype, sharding=s)
-    return out
-
-
-def _from_savable(saved: dict, abstract, shardings):
-    leaves, treedef = jax.tree.flatten(abstract)
-    sh = jax.tree.leaves(shardings)
-    out = []
-    for i, (x, s) in enumerate(zip(leaves, sh, strict=True)):
-        if math.prod(x.shape) == 0:
-            out.append(jax.device_put(jnp.zeros(x.shape, x.dtype), s))
-        elif _is_key(x):
-            out.append(jax.random.wrap_key_data(saved[_leaf_name(i)],
-                                                impl=jax.random.key_impl(x)))
-        else:
-            out.append(saved[_leaf_name(i)])
-    return jax.tree.unflatten(treedef, out)
-
-
-def checkpoint_manager(run_dir: str | Path, keep: int = 3, read_only: bool = False):
-    """The orbax ``CheckpointManager`` of ``run_dir/checkpoints`` (steps = iterations done).
-
-    Args:
-      run_dir: the run directory.
-      keep: the most checkpoints kept (older ones are deleted).
-      read_only: open for restoring only (no directory is created, nothing deleted).
-
-    Returns:
-      An ``orbax.checkpoint.CheckpointManager`` (synchronous saves).
-    """
-    import orbax.checkpoint as ocp
-
-    options = ocp.CheckpointManagerOptions(
-        max_to_keep=keep, create=not read_only, read_only=read_only,
-        enable_async_checkpointing=False,
-    )
-    return ocp.CheckpointManager(Path(run_dir).absolute() / "checkpoints", options=options)
-
-
-def _save(manager, step: int, carry: TrainCarry, meta: dict) -> None:
-    import orbax.checkpoint as ocp
-
-    meta = {**meta, "num_leaves": len(jax.tree.leaves(carry))}
-    manager.save(
-        step,
-        args=ocp.args.Composite(
-            train_state=ocp.args.StandardSave(_to_savable(carry.train_state)),
-            robots=ocp.args.StandardSave(_to_savable(carry._replace(train_state=()))),
-            meta=ocp.args.JsonSave(meta),
-        ),
-    )
-    manager.wait_until_finished()
-
-
-def _restore(manager, step: int, abstract: TrainCarry, mesh: Mesh) -> tuple[TrainCarry, dict]:
-    import orbax.checkpoint as ocp
-
-    shardings = carry_sharding(abstract, mesh)
-    rest, rest_sh = abstract._replace(train_state=()), shardings._replace(train_state=())
-    meta = manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore())).meta
-    if meta.get("num_leaves") != len(jax.tree.leaves(abstract)):
-        raise ValueError(
-            f"train: checkpoint {step} holds a carry of {meta.get('num_leaves')} arrays; this "
-            f"config's has {len(jax.tree.leaves(abstract))} (different environment or network?)"
-        )
-    restored = manager.restore(
-        step,
-        args=ocp.args.Composite(
-            train_state=ocp.args.StandardRestore(
-                _savable_target(abstract.train_state, shardings.train_state)),
-            robots=ocp.args.StandardRestore(_savable_target(rest, rest_sh)),
-        ),
-    )
-    ts = _from_savable(restored.train_state, abstract.train_state, shardings.train_state)
-    carry = _from_savable(restored.robots, rest, rest_sh)._replace(train_state=ts)
-    return carry, dict(meta)
-
-
-def restore_train_state(
-    run_dir: str | Path, ppo: PPO, obs_example, step: int | None = None
-) -> tuple[TrainState, int]:
-    """Load only the :class:`~jaxloco.ppo.TrainState` of a run (for evaluation).
-
-    Args:
-      run_dir: a :func:`train` run directory.
-      ppo: PPO functions of the run's network (e.g. ``make_stage_ppo(load_config(run_dir))``).
-      obs_example: one observation (fixes the parameter shapes).
-      step: checkpoint step (iterations done); default the latest.
-
-    Returns:
-      ``(train_state, step)``, on the default device.
-
-    Raises:
-      FileNotFoundError: no checkpoint in ``run_dir``.
-    """
-    import orbax.checkpoint as ocp
-
-    manager = checkpoint_manager(run_dir, read_only=True)
-    step = manager.latest_step() if step is None else step
-    if step is None:
-        raise FileNotFoundError(f"restore_train_state: no checkpoint under {run_dir}/checkpoints")
-    abstract = jax.eval_shape(ppo.init, jax.random.PRNGKey(0), obs_example)
-    device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
-    shardings = jax.tree.map(lambda _: device, abstract)
-    restored = manager.restore(
-        step,
-        args=ocp.args.Composite(
-            train_state=ocp.args.StandardRestore(_savable_target(abstract, shardings))
-        ),
-    )
-    return _from_savable(restored.train_state, abstract, shardings), int(step)
-
-
-# --------------------------------------------------------------------------------------------
 # The host loop
 # --------------------------------------------------------------------------------------------
 
@@ -987,9 +533,15 @@ class _Logger:
         if not enabled:
             return
         if self.path.exists():  # drop records of iterations after the checkpoint resumed from
-            kept = [ln for ln in self.path.read_text().splitlines()
-                    if ln.strip() and json.loads(ln)["iteration"] < start]
-            self.path.write_text("".join(ln + "\n" for ln in kept))
+            records, bad = _read_metrics(self.path)
+            kept = [r for r in records if r["iteration"] < start]
+            if bad:
+                print(f"{self.path}: dropped {bad} incomplete or invalid line(s) (a partial "
+                      f"last record?); kept the {len(kept)} records before iteration {start}",
+                      flush=True)
+            tmp = self.path.with_name(self.path.name + ".tmp")
+            tmp.write_text("".join(json.dumps(r) + "\n" for r in kept))
+            tmp.replace(self.path)
         from tensorboardX import SummaryWriter
 
         self.tb = SummaryWriter(str(run_dir / "tb"))
@@ -1010,6 +562,25 @@ class _Logger:
             self.tb.close()
 
 
+def _read_metrics(path: Path) -> tuple[list[dict], int]:
+    """The complete records of a ``metrics.jsonl`` and the number of lines that are not one."""
+    records, bad = [], 0
+    for line in path.read_text(errors="replace").splitlines():
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            bad += 1
+            continue
+        if isinstance(record, dict) and isinstance(record.get("iteration"), int) \
+                and "env_steps" in record:
+            records.append(record)
+        else:
+            bad += 1
+    return records, bad
+
+
 def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
     """``learning_curve.png`` vs env steps: mean reward per step, mean length of the episodes that
     ended (steps), and the mean terrain level where it changes (a one-level terrain has none).
@@ -1019,7 +590,7 @@ def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
     """
     from matplotlib.figure import Figure
 
-    rows = [json.loads(ln) for ln in metrics_path.read_text().splitlines() if ln.strip()]
+    rows, _ = _read_metrics(metrics_path)
     if not rows:
         return
     x = np.asarray([r["env_steps"] for r in rows], np.float64)
@@ -1056,6 +627,55 @@ def _stage_of(config: TrainConfig, iteration: int) -> int:
     return 2 if s2 is not None and iteration >= s2 else 1
 
 
+def _check_run_dir(run_dir: Path) -> None:
+    """A one-line error if ``run_dir`` cannot be a run directory (a file, or under one)."""
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ConfigError(f"train: run directory {run_dir} is a file, not a directory")
+    for parent in run_dir.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(f"train: run directory {run_dir} is under {parent}, a file")
+            break
+
+
+# Fields that act only when the robots are created: with a whole carry restored they do nothing.
+_FRESH_START_ONLY = ("num_envs", "random_episode_start")
+
+
+def _resume_changes(saved: TrainConfig | None, config: TrainConfig, robots_restored: bool,
+                    step: int, run_dir: Path) -> dict[str, tuple[Any, Any]]:
+    """The changes against the run's config.json; refuses those a resume cannot apply."""
+    if saved is None:
+        return {}
+    changes = config_changes(saved, config)
+    if robots_restored:
+        for name in _FRESH_START_ONLY:
+            if name in changes:
+                old, new = changes[name]
+                raise ConfigError(
+                    f"train: {name} = {new!r} cannot apply on resume: checkpoint {step} of "
+                    f"{run_dir} holds the robots of {name} = {old!r} (start a new run directory "
+                    f"to change it)"
+                )
+    return changes
+
+
+def _move_aside(run_dir: Path, steps: list[int], why: str, lead: bool) -> None:
+    """Move checkpoints out of ``checkpoints/`` (kept under ``checkpoints_skipped/``), so that
+    the run's next saves do not collide with them."""
+    if not lead:
+        return
+    for s in steps:
+        src = run_dir / "checkpoints" / str(s)
+        dst = run_dir / "checkpoints_skipped" / str(s)
+        n = 1
+        while dst.exists():
+            dst, n = run_dir / "checkpoints_skipped" / f"{s}.{n}", n + 1
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(src), str(dst))
+        _say(lead, f"moved checkpoint {s} to {dst} ({why})")
+
+
 def train(
     config: TrainConfig,
     run_dir: str | Path,
@@ -1067,6 +687,7 @@ def train(
     distributed: bool = False,
     distributed_args: dict | None = None,
     time_limit_s: float | None = None,
+    resume_from: int | None = None,
 ) -> TrainResult:
     """Train ``config`` into ``run_dir``: the host loop around :func:`make_train_iteration`.
 
@@ -1074,18 +695,28 @@ def train(
     ``env_steps``, ``time_s``, ``stage`` and the metrics), TensorBoard events under ``tb/``,
     orbax checkpoints under ``checkpoints/`` every ``checkpoint_every`` iterations and at the end,
     and ``learning_curve.png``. Prints a summary (steps/s excluding compilation, compile time).
+    Every check that can refuse the run (the config, the run directory, the checkpoint to resume)
+    comes before anything is written.
 
     NaN guard: when an iteration's parameters or loss are not finite, the run stops without
     using that iteration; the carry before it is checkpointed (if not already) so the newest
     checkpoint is the last good state, and ``TrainResult.stopped`` says so.
 
+    Resume: from the newest intact checkpoint (a damaged one is skipped with one line saying
+    why) or from ``resume_from``; checkpoints newer than the one resumed from are moved to
+    ``checkpoints_skipped/``. ``config`` may differ from the run's ``config.json``: a new
+    ``ppo.learning_rate`` replaces the checkpoint's (adaptive) learning rate; ``num_envs`` and
+    ``random_episode_start`` act only on fresh robots and are refused when the checkpoint holds
+    the robots; a network or environment of another shape is refused by the checkpoint's layout.
+    ``config.json`` is rewritten only once the resume is known to work.
+
     Args:
       config: the run.
       run_dir: output directory (created).
-      resume: continue from the newest checkpoint in ``run_dir`` (train state, environment
-        states, episode statistics and iteration count; iteration keys are
+      resume: continue from the newest intact checkpoint in ``run_dir`` (train state,
+        environment states, episode statistics and iteration count; iteration keys are
         ``fold_in(PRNGKey(seed), i)``, so the continuation equals an uninterrupted run). Starts
-        fresh if there is none.
+        fresh if there is none. A policy-only checkpoint (no robots) resumes with fresh robots.
       progress: show a tqdm progress bar (else print a line every ``log_every`` iterations).
       env: an environment to use instead of :func:`make_env` (tests use a tiny one).
       mesh: device mesh (default :func:`make_mesh` over all devices).
@@ -1093,51 +724,84 @@ def train(
       distributed_args: keyword arguments of ``jax.distributed.initialize``.
       time_limit_s: wall-clock budget of this call, s (compilation included): the run stops
         after the iteration that crosses it, checkpointed, and ``--resume`` continues it.
+      resume_from: resume from this checkpoint step (implies ``resume``); it must be intact.
 
     Returns:
       A :class:`TrainResult`.
+
+    Raises:
+      ConfigError: the config is invalid, ``run_dir`` is a file or under one, it has checkpoints
+        and ``resume`` is off, or a change on resume cannot apply (one-line messages).
+      CheckpointError: ``resume_from`` is absent or damaged, no checkpoint is intact, or the
+        checkpoint is of another configuration.
     """
     wall0 = time.perf_counter()
     if distributed:
         jax.distributed.initialize(**(distributed_args or {}))
     run_dir = Path(run_dir)
+    resume = resume or resume_from is not None
     lead = jax.process_index() == 0
-    if lead:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        save_config(config, run_dir / "config.json")
+    _check_run_dir(run_dir)
+    try:
+        ppos = {1: make_stage_ppo(config, 1)}
+        if config.stage2_iteration is not None:
+            ppos[2] = make_stage_ppo(config, 2)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    steps = checkpoint_steps(run_dir)
+    if not resume and steps:
+        raise ConfigError(
+            f"train: {run_dir} already has checkpoints {steps}; pass resume=True (--resume) to "
+            f"continue it or choose a new run directory"
+        )
+    if resume_from is not None and resume_from not in steps:
+        raise CheckpointError(f"train: {run_dir / 'checkpoints'} has no checkpoint "
+                              f"{resume_from}; it has {steps}")
+    saved_config = None
+    if resume and steps and (run_dir / "config.json").exists():
+        saved_config = load_config(run_dir)
     mesh = make_mesh() if mesh is None else mesh
     env = make_env(config) if env is None else env
-    ppos = {1: make_stage_ppo(config, 1)}
-    if config.stage2_iteration is not None:
-        ppos[2] = make_stage_ppo(config, 2)
     run_key = jax.random.PRNGKey(config.seed)
-    manager = checkpoint_manager(run_dir, keep=config.keep_checkpoints)
-
     abstract = jax.eval_shape(_init_fn(ppos[1], config), _as_argument(env), run_key)
-    if not resume and manager.latest_step() is not None:
-        raise ValueError(
-            f"train: {run_dir} already has checkpoints; pass resume=True (--resume) to continue "
-            f"it or choose a new run directory"
-        )
+    shardings = carry_sharding(abstract, mesh)
+    obs_spec = observation_spec(abstract.env_state.obs, batch_dims=1)
+
     start = 0
-    if resume and manager.latest_step() is not None:
-        start = int(manager.latest_step())
-        if (run_dir / "checkpoints" / str(start) / "robots").exists():
-            carry, _ = _restore(manager, start, abstract, mesh)
+    if resume and steps:
+        ts, robots, start, _ = restore_carry(
+            run_dir, abstract, shardings, resume_from,
+            on_skip=lambda d, s, why: _say(lead, f"skipped checkpoint {s} of {d}: {why}"))
+        changes = _resume_changes(saved_config, config, robots is not None, start, run_dir)
+        if "ppo.learning_rate" in changes:
+            old, new = changes["ppo.learning_rate"]
+            _say(lead, f"ppo.learning_rate: {new:g} replaces the checkpoint's learning rate "
+                       f"{float(np.asarray(ts.learning_rate)):g} (config.json had {old:g})")
+            ts = ts._replace(learning_rate=jax.device_put(
+                jnp.asarray(new, jnp.float32), shardings.train_state.learning_rate))
+        if robots is not None:
+            carry = robots._replace(train_state=ts)
             _say(lead, f"resumed {run_dir} from checkpoint {start}")
         else:
             # a policy-only checkpoint (parameters, optimiser, normaliser; what a committed run
             # keeps): fresh robots, the training state as saved
             carry = init_carry(stage_env(env, config, _stage_of(config, start)), ppos[1], config,
-                               jax.random.fold_in(run_key, start), mesh)
-            ts, _ = restore_train_state(run_dir, ppos[1], jax.tree.map(
-                lambda x: x[0], carry.env_state.obs), start)
-            carry = carry._replace(train_state=jax.device_put(
-                ts, carry_sharding(abstract, mesh).train_state))
+                               jax.random.fold_in(run_key, start), mesh)._replace(train_state=ts)
             _say(lead, f"resumed {run_dir} from the policy-only checkpoint {start} "
                        f"(training state restored, robots reset)")
+        newer = [s for s in steps if s > start]
+        if newer:
+            _move_aside(run_dir, newer, f"resuming from {start}", lead)
     else:
         carry = init_carry(stage_env(env, config, 1), ppos[1], config, run_key, mesh)
+
+    if lead:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        save_config(config, run_dir / "config.json")
+    manager = checkpoint_manager(run_dir, keep=config.keep_checkpoints)
+
+    def save(step: int, c: TrainCarry) -> None:
+        save_carry(manager, step, c, {"iteration": step, "observation": obs_spec})
 
     compile_s = 0.0
     compiled: dict[int, Any] = {}
@@ -1166,7 +830,7 @@ def train(
         for it in range(start, config.iterations):
             if time_limit_s is not None and time.perf_counter() - wall0 > time_limit_s:
                 if saved != it:
-                    _save(manager, it, carry, {"iteration": it})
+                    save(it, carry)
                     saved = it
                 stopped = (f"time limit: stopped after {it} iterations "
                            f"({time_limit_s:.0f} s); --resume continues from checkpoint {saved}")
@@ -1179,7 +843,7 @@ def train(
             dt = time.perf_counter() - t0
             if host.pop("nonfinite"):
                 if saved != it:
-                    _save(manager, it, carry, {"iteration": it})
+                    save(it, carry)
                     saved = it
                 stopped = (f"NaN guard: iteration {it} produced non-finite parameters or loss; "
                            f"stopped, the last good state is checkpoint {saved} in "
@@ -1191,7 +855,7 @@ def train(
             history.append(record)
             logger.write(record)
             if done % config.checkpoint_every == 0 or done == config.iterations:
-                _save(manager, done, carry, {"iteration": done})
+                save(done, carry)
                 saved = done
             if (it - start) % config.log_every == 0 or done == config.iterations:
                 sps = config.steps_per_iteration / dt

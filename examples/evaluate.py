@@ -24,8 +24,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from jaxloco import checkpoint, terrain, training
 from jaxloco import evaluation as ev
-from jaxloco import terrain, training
 from jaxloco.env import EnvConfig
 
 GROUPS = {
@@ -107,8 +107,38 @@ def write_outputs(rows, out: Path) -> None:
     print(f"wrote {out / 'results.csv'}, {out / 'results.md'}, {out / 'success.png'}")
 
 
+def _check_inputs(args) -> list[tuple[Path, int | None, EnvConfig]]:
+    """Every ``--combine`` CSV exists; every ``--run`` has a config and a checkpoint (so that a
+    typo in the last one does not end the evaluation after the first ones have run)."""
+    for path in args.combine or ():
+        if not path.is_file():
+            raise training.ConfigError(f"--combine {path}: "
+                                       f"{'is a directory' if path.is_dir() else 'no such file'}")
+    runs = []
+    for spec in args.run:
+        run, step = _run_and_step(spec)
+        base = training.load_config(run).env
+        steps = checkpoint.checkpoint_steps(run)
+        if not steps:
+            raise checkpoint.CheckpointError(f"--run {spec}: no checkpoint under {run}/checkpoints")
+        if step is not None and step not in steps:
+            raise checkpoint.CheckpointError(f"--run {spec}: no checkpoint {step} under "
+                                             f"{run}/checkpoints; it has {steps}")
+        runs.append((run, step, base))
+    return runs
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
+    try:
+        return _main(args)
+    except (training.ConfigError, checkpoint.CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def _main(args) -> int:
+    runs = _check_inputs(args)
     if args.combine:
         rows = [r for path in args.combine for r in ev.read_csv(path)]
         write_outputs(rows, args.out or Path("results/combined"))
@@ -123,9 +153,7 @@ def main(argv=None) -> int:
         return 2
     names = iter(args.name)
     rows, first_policy = [], None
-    for spec in args.run:
-        run, step = _run_and_step(spec)
-        base = training.load_config(run).env
+    for run, step, base in runs:
         name = next(names, None)
 
         def loader(obs, run=run, step=step, name=name):

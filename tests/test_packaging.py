@@ -36,6 +36,7 @@ DISTRIBUTION = {
     "tqdm": "tqdm",
     "matplotlib": "matplotlib",
     "PIL": "pillow",
+    "tyro": "tyro",
     "chex": "chex",
     "pytest": "pytest",
     "hypothesis": "hypothesis",

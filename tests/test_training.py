@@ -295,7 +295,7 @@ def test_overrides_set_nested_fields_with_their_types():
         training.PRESETS["paper"],
         ["num_envs=256", "env.stability=com", "network.policy_hidden=[128, 64]",
          "ppo.learning_rate=1e-3", "env.terrain=TEST", "env.noise=None",
-         "env.commands.mode=local", "env.randomization=NO_RANDOMIZATION", "ppo.num_epochs=4.0",
+         "env.commands.mode=local", "env.randomization=NO_RANDOMIZATION", "ppo.num_epochs=4",
          "network.critic_privileged=false"],
     )
     assert cfg.num_envs == 256 and cfg.env.stability == "com"
@@ -312,7 +312,7 @@ def test_overrides_set_nested_fields_with_their_types():
         ("num_env=3", "unknown field 'num_env'"),
         ("env.stabilty=com", "unknown field 'stabilty' of EnvConfig"),
         ("network.foo.bar=1", "unknown field 'foo'"),
-        ("num_envs=abc", "'num_envs'"),
+        ("num_envs=abc", "'num_envs=abc'.*--num-envs.*'abc'"),
         ("num_envs", "dotted.name=value"),
         ("env.stability=zmp", "stability"),
         ("env.terrain=NOPE", "not a preset of TerrainConfig"),

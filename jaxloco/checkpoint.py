@@ -213,6 +213,22 @@ def _why(e: BaseException) -> str:
     return f"{type(e).__name__}: {text}" if text else type(e).__name__
 
 
+def _drop_closed_loop_unraisables() -> None:
+    """Wrap ``sys.unraisablehook`` (once) to drop the late "Event loop is closed" reports."""
+    previous = sys.unraisablehook
+    if getattr(previous, "_drops_closed_loop", False):
+        return
+
+    def hook(unraisable):
+        value = unraisable.exc_value
+        if isinstance(value, RuntimeError) and str(value) == "Event loop is closed":
+            return
+        previous(unraisable)
+
+    hook._drops_closed_loop = True  # type: ignore[attr-defined]
+    sys.unraisablehook = hook
+
+
 @contextlib.contextmanager
 def _quiet_failed_reads():
     """Hide the "Event loop is closed" tracebacks that a failed orbax read leaves behind.
@@ -221,13 +237,15 @@ def _quiet_failed_reads():
     other reads of the checkpoint; each completion then prints ``RuntimeError: Event loop is
     closed`` from tensorstore's threads (dozens of tracebacks after the real error, which is
     raised and reported). ``sys.stderr`` is held in a buffer while a read runs and, after a
-    failed one, for a moment longer; what else was written there is passed on afterwards.
+    failed one, for a moment longer; what else was written there is passed on afterwards. The
+    last stragglers reach ``sys.unraisablehook``, which then drops exactly that report.
     """
     buffer, real = io.StringIO(), sys.stderr
     sys.stderr = buffer
     try:
         yield
     except Exception:
+        _drop_closed_loop_unraisables()
         time.sleep(0.5)  # the stragglers come within milliseconds of the failure
         raise
     finally:

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import jax.numpy as jnp
 import mujoco
@@ -47,6 +47,8 @@ __all__ = [
     "LEG_NAMES",
     "JOINT_NAMES",
     "TERRAIN_COLLISION",
+    "TerrainCollision",
+    "DEFAULT_TERRAIN_COLLISION",
     "RobotConfig",
     "build_model",
     "RobotIndex",
@@ -64,7 +66,10 @@ XML_PATH = pathlib.Path(__file__).parent / "robots" / "a1.xml"
 JOINT_NAMES = tuple(f"{leg}_{part}_joint" for leg in LEG_NAMES for part in ("hip", "thigh", "calf"))
 """The 12 actuated joints in jaxloco's order; actuator ``k`` is named ``JOINT_NAMES[k][:-6]``."""
 
-TERRAIN_COLLISION = {
+TerrainCollision = Literal["feet", "feet+knees", "feet+legs", "all"]
+"""A key of ``TERRAIN_COLLISION``."""
+
+TERRAIN_COLLISION: dict[TerrainCollision, tuple[str, ...]] = {
     "feet": ("foot",),
     "feet+knees": ("foot", "knee", "shin"),
     "feet+legs": ("foot", "calf", "thigh"),
@@ -72,18 +77,22 @@ TERRAIN_COLLISION = {
 }
 """``build_model``'s ``terrain_collision`` options: which robot geoms collide with the terrain.
 
-* ``"feet"``: the 4 foot spheres (MuJoCo Playground's Go1 choice), the cheapest; no collision
-  penalty possible.
+* ``"feet"`` (default, ``DEFAULT_TERRAIN_COLLISION``): the 4 foot spheres (MuJoCo Playground's
+  Go1 choice), the cheapest; MJX sees no leg contact (the environment then reads its collision
+  penalty from the terrain array, ``EnvConfig.terrain_collision``).
 * ``"feet+knees"``: feet plus a sphere at each knee and one mid-shin (all spheres: MJX's
   sphere-heightfield test looks at ~4 cells, so this costs little more than ``"feet"``); the
   collision penalty sees knee and shin strikes but not the rest of the thigh.
-* ``"feet+legs"`` (default): feet plus thigh and calf capsules, the paper's (legged_gym's)
+* ``"feet+legs"``: feet plus thigh and calf capsules, the paper's (legged_gym's)
   thigh/calf collision penalty in full. On a heightfield each capsule is tested against every cell
   prism under its bounding sphere (~25 cells at 0.05 m), about 15x the physics cost of ``"feet"``
   on CPU (``bench/results/physics.md``).
 * ``"all"``: ``"feet+legs"`` plus the trunk box, so ``trunk_contact`` sees base contact and the
   base cannot sink into the ground; the box-heightfield test (~64 cells at 0.05 m) is the costliest
   pair of all. Without it, detect base contact from the terrain array."""
+
+DEFAULT_TERRAIN_COLLISION: TerrainCollision = "feet"
+"""The one default of ``build_model(terrain_collision=)`` and ``EnvConfig.terrain_collision``."""
 
 _A1_TORQUE_LIMITS = (20.0, 55.0, 55.0) * 4
 _A1_JOINT_LOWER = (-0.802851455917, -1.0471975512, -2.69653369433) * 4
@@ -197,7 +206,7 @@ def build_model(
     hfield_size=None,
     hfield_pos=(0.0, 0.0, 0.0),
     *,
-    terrain_collision: str = "feet+legs",
+    terrain_collision: TerrainCollision = DEFAULT_TERRAIN_COLLISION,
     config: RobotConfig | None = None,
     timestep: float | None = None,
     max_contact_points: int | None = None,
@@ -214,8 +223,9 @@ def build_model(
         ``e`` is at world height ``hfield_pos[2] + e * hfield_size[2]``. Required with data.
       hfield_pos: ``(3,)`` m, the heightfield's centre in the world.
       terrain_collision: which robot geoms collide with the terrain, a key of
-        ``TERRAIN_COLLISION``: ``"feet"``, ``"feet+legs"`` (default: feet, calves, thighs) or
-        ``"all"`` (also the trunk box). Robot self-collisions are always off.
+        ``TERRAIN_COLLISION``: ``"feet"`` (default, ``DEFAULT_TERRAIN_COLLISION``),
+        ``"feet+knees"``, ``"feet+legs"`` (feet, calves, thighs) or ``"all"`` (also the trunk
+        box). Robot self-collisions are always off.
       config: the ``RobotConfig`` whose joint ranges, torque limits (``ctrlrange``), start height,
         default angles (``home`` keyframe) and friction are written into the model (``None``:
         the defaults). Its other fields (``kp``, ``kd``, ``action_scale``,

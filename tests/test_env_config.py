@@ -136,3 +136,17 @@ def test_every_reward_term_is_weighted_by_the_config(monkeypatch):
         np.testing.assert_allclose(t2[name], 2 * t1[name], rtol=1e-5, atol=1e-9, err_msg=name)
     np.testing.assert_allclose(s2.reward, 2 * s1.reward, rtol=1e-5)
     assert abs(float(s1.reward)) > 1e-6
+
+
+def test_build_model_and_the_env_default_to_the_same_terrain_collision():
+    # build_model once defaulted to "feet+legs" while EnvConfig defaulted to "feet".
+    def colliding(m):
+        return [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
+
+    default = robot.build_model()
+    assert colliding(default) == colliding(_env().mj_model)
+    assert colliding(default) == colliding(
+        robot.build_model(terrain_collision=env_lib.EnvConfig().terrain_collision))
+    # and the choice shows: the legs add geoms
+    assert len(colliding(robot.build_model(terrain_collision="feet+legs"))) > len(
+        colliding(default))

@@ -311,7 +311,8 @@ def test_foot_contact_forces_match_mj_contactForce(cone):
 def test_foot_contact_forces_on_a_heightfield_and_a_lifted_foot():
     rng = np.random.default_rng(0)
     data = (0.5 + 0.02 * rng.standard_normal((41, 41))).clip(0, 1).astype(np.float32)
-    m = robot.build_model(data, [2.0, 2.0, 0.2, 0.1], [0.0, 0.0, -0.1])  # ground near z = 0
+    m = robot.build_model(data, [2.0, 2.0, 0.2, 0.1], [0.0, 0.0, -0.1],  # ground near z = 0
+                          terrain_collision="feet+legs")
     idx = robot.robot_index(m)
     d = _settle(m, seconds=1.0)
     d.qpos[idx.qpos_adr[1]] -= 0.6  # FR thigh forward: FR foot leaves the ground
@@ -405,7 +406,7 @@ def test_mjx_standing_and_contact_forces():
 
 def test_max_contact_points_caps_mjx_contact_slots():
     full = mjx.make_data(mjx.put_model(_model(), impl="jax"))
-    capped_model = robot.build_model(max_contact_points=8)
+    capped_model = robot.build_model(terrain_collision="feet+legs", max_contact_points=8)
     capped = mjx.make_data(mjx.put_model(capped_model, impl="jax"))
     assert (full._impl.ncon, capped._impl.ncon) == (20, 8)  # 4 spheres x 1 + 8 capsules x 2
     with pytest.raises(ValueError, match="max_contact_points"):

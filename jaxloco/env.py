@@ -4,33 +4,39 @@
 heightfield and holds the ``mjx.Model``. ``reset(key)`` and ``step(state, action)`` act on **one
 robot** and are pure: ``jax.vmap`` them for a batch (the training loop does), ``jax.jit`` them.
 
-One control step (50 Hz):
+One control step (50 Hz), ``step``, each part a small named method:
 
-1. the action goes into a short history so that the randomized delay (whole 5 ms physics substeps)
-   can pick an older one; 4 physics substeps of ``mjx.step`` with the PD law of ``jaxloco.robot``
-   and the push force on the trunk;
-2. measurements: base pose and velocities (from ``qpos``/``qvel``), foot contact forces from MJX's
-   contacts, leg collisions, base contact with the terrain (from the terrain array: any corner of
-   the trunk box below the ground), tilt;
-3. the paper's reward terms (``jaxloco.rewards``) with the stability term from
+1. ``_physics``: the action (clipped to ``+-action_clip``) goes into a short history
+   (``action_history_len``) so that the randomized delay (whole 5 ms physics substeps) can pick an
+   older one; 4 physics substeps of ``mjx.step`` with the PD law of ``jaxloco.robot`` and the
+   push force on the trunk;
+2. ``_measure`` -> ``Measurements``: the ``BaseState`` (base pose and velocities from
+   ``qpos``/``qvel``, joint angles, the command in the base frame: ``_measure_base``, which the
+   observation uses too), foot contact forces from MJX's contacts, leg collisions, base contact
+   with the terrain (from the terrain array: ``trunk_contact_grid`` test points of the trunk box
+   below the ground), tilt, the ground under the robot, the stability margin;
+3. ``_reward_terms``: the paper's reward terms (``jaxloco.rewards``) with the stability term from
    ``jaxloco.stability`` (CoP by default; CoM, capture point or none for the ablations);
-4. termination (base contact, tilt beyond ``max_tilt``) and truncation (time-out) kept apart;
-5. robots whose episode ended are respawned in place of the stepped state (auto-reset), their
-   curriculum level moved by ``jaxloco.terrain.update_levels``;
-6. the observation: proprioception (48), the height scan in the yaw frame, the foot position map
+4. ``_termination`` (base contact, tilt beyond ``max_tilt``) and truncation (time-out) kept apart;
+   within the episode, the command's resampling clock and the pushes (``_update_push``);
+5. ``_auto_reset``: robots whose episode ended are respawned in place of the stepped state, their
+   curriculum level moved by ``jaxloco.curriculum.update_levels``;
+6. ``_observe``: proprioception (48), the height scan in the yaw frame, the foot position map
    from forward kinematics of the measured joint angles, and the privileged critic inputs.
 
 The observation is computed from ``qpos``/``qvel``, the terrain array and the analytic kinematics
 only, so a respawned robot needs no extra physics call.
 
 Privileged critic inputs (``Observation.privileged``, 12 values): foot contact flags (4), friction,
-payload / 2 kg, the push force / 30 N (3), true base-frame linear velocity (3).
+payload / ``privileged_payload_scale_kg`` (2 kg), the push force / ``privileged_push_scale_n``
+(30 N) (3), true base-frame linear velocity (3).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+from types import MappingProxyType
+from typing import Literal, NamedTuple, get_args
 
 import jax
 import jax.numpy as jnp
@@ -41,6 +47,7 @@ from mujoco import mjx
 
 from jaxloco import (
     commands,
+    curriculum,
     footmap,
     frames,
     kinematics,
@@ -59,14 +66,34 @@ __all__ = [
     "EnvState",
     "EnvMetrics",
     "LocomotionEnv",
+    "BaseState",
+    "Measurements",
+    "StabilityCriterion",
+    "BaseHeightReference",
     "STABILITY_CRITERIA",
     "NUM_PRIVILEGED",
+    "PRIVILEGED_SLICES",
 ]
 
-STABILITY_CRITERIA = ("cop", "com", "cp", "none")
+StabilityCriterion = Literal["cop", "com", "cp", "none"]
+"""The stability reward criterion of ``EnvConfig.stability`` (``"none"``: off)."""
+BaseHeightReference = Literal["feet", "scan_mean"]
+"""The ground the base-height reward measures from (``EnvConfig.base_height_reference``)."""
+
+STABILITY_CRITERIA: tuple[str, ...] = get_args(StabilityCriterion)
 """Accepted values of ``EnvConfig.stability``, the stability reward criterion (``"none"``: off)."""
 NUM_PRIVILEGED = 12
 """Length of ``Observation.privileged``: the critic-only inputs listed in the module docstring."""
+PRIVILEGED_SLICES = MappingProxyType({
+    "contact": slice(0, 4),
+    "friction": slice(4, 5),
+    "payload": slice(5, 6),
+    "push": slice(6, 9),
+    "B_v": slice(9, 12),
+})
+"""Where each part of ``Observation.privileged`` sits: foot contact flags (FR, FL, RR, RL),
+friction, payload / ``privileged_payload_scale_kg``, push force / ``privileged_push_scale_n``
+(world frame), true base-frame linear velocity (m/s)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,6 +152,16 @@ class EnvConfig:
         is), minus the foot radius, i.e. the ground the robot stands on; ``"scan_mean"``: the mean
         of the 187 scan heights (legged_gym's formula), which over stones or pits sits far below
         the stones and charges a near-constant penalty.
+      action_clip: the policy's actions are clipped to ``[-action_clip, action_clip]`` before
+        they become joint targets (legged_gym's ``clip_actions``).
+      action_history_len: actions kept for the randomized action delay, newest first
+        (``EnvState.action_history``): a delay of up to ``(action_history_len - 1) * substeps``
+        physics substeps can be represented, 40 ms at the defaults; ``__post_init__`` refuses a
+        ``randomization.action_delay_s`` beyond that.
+      privileged_payload_scale_kg: kg, the payload entry of ``Observation.privileged`` is the
+        payload divided by this.
+      privileged_push_scale_n: N, the push-force entries of ``Observation.privileged`` are the
+        force divided by this (the paper's push range, ``randomization.PAPER_PUSH_FORCE_N``).
       commands: the command sampler; by default legged_gym's heading commands (a target heading
         uniform in ``(-pi, pi)``, yaw rate ``0.5 x`` the heading error), which keep every direction
         of the command in the robot's frame as common as it was sampled (see RESULTS.md).
@@ -133,15 +170,19 @@ class EnvConfig:
     sim_dt: float = 0.005
     substeps: int = 4
     episode_length_s: float = 20.0
-    stability: str = "cop"
+    stability: StabilityCriterion = "cop"
     min_contact_force: float = 1.0
     max_tilt: float = 1.0
-    terrain_collision: str = "feet"
+    terrain_collision: robot.TerrainCollision = robot.DEFAULT_TERRAIN_COLLISION
     leg_radius: float = 0.02
     spawn_xy_range: float = 0.5
     spawn_yaw_range: float = float(np.pi)
     trunk_contact_grid: tuple[int, int] = (5, 3)
-    base_height_reference: str = "feet"
+    base_height_reference: BaseHeightReference = "feet"
+    action_clip: float = 100.0
+    action_history_len: int = 3
+    privileged_payload_scale_kg: float = 2.0
+    privileged_push_scale_n: float = randomization.PAPER_PUSH_FORCE_N
     terrain: terrain_lib.TerrainConfig = terrain_lib.TerrainConfig()
     commands: commands.CommandConfig = commands.CommandConfig(
         heading=(-float(np.pi), float(np.pi))
@@ -161,10 +202,29 @@ class EnvConfig:
             )
         if self.substeps < 1:
             raise ValueError(f"EnvConfig: argument 'substeps' must be >= 1; got {self.substeps}")
-        if self.base_height_reference not in ("feet", "scan_mean"):
+        if self.base_height_reference not in get_args(BaseHeightReference):
             raise ValueError(
                 "EnvConfig: argument 'base_height_reference' must be 'feet' or 'scan_mean'; "
                 f"got {self.base_height_reference!r}"
+            )
+        if self.terrain_collision not in robot.TERRAIN_COLLISION:
+            raise ValueError(
+                f"EnvConfig: argument 'terrain_collision' must be one of "
+                f"{tuple(robot.TERRAIN_COLLISION)}; got {self.terrain_collision!r}"
+            )
+        if self.action_history_len < 1:
+            raise ValueError(
+                "EnvConfig: argument 'action_history_len' must be >= 1; "
+                f"got {self.action_history_len}"
+            )
+        delay = self.randomization.action_delay_s
+        max_delay = (self.action_history_len - 1) * self.substeps  # physics substeps
+        if delay is not None and round(delay[1] / self.sim_dt) > max_delay:
+            raise ValueError(
+                f"EnvConfig: randomization.action_delay_s up to {delay[1]} s needs "
+                f"{round(delay[1] / self.sim_dt)} substeps of action history; "
+                f"action_history_len={self.action_history_len} holds {max_delay} "
+                f"({max_delay * self.sim_dt:g} s): raise 'action_history_len'"
             )
         nx, ny = self.trunk_contact_grid
         if nx < 2 or ny < 2:
@@ -240,6 +300,59 @@ class EnvState:
     step_count: jnp.ndarray
     key: jax.Array
     metrics: EnvMetrics
+
+
+class BaseState(NamedTuple):
+    """What the observation and the rewards read of one robot's base and joints, from
+    ``qpos``/``qvel`` and the stored command (``LocomotionEnv._measure_base``).
+
+    Attributes:
+      W_p: ``(3,)`` m, base position, world frame (``qpos[0:3]``, the free joint).
+      quat: ``(4,)`` base orientation ``(w, x, y, z)``, base to world (``qpos[3:7]``).
+      B_v: ``(3,)`` m/s, base linear velocity, base frame.
+      B_w: ``(3,)`` rad/s, base angular velocity, base frame (``qvel[3:6]``).
+      B_g: ``(3,)`` unit gravity direction, base frame (the "projected gravity").
+      yaw: ``()`` rad, heading of the base's x axis in the world.
+      q: ``(12,)`` rad, joint angles; ``qd``: ``(12,)`` rad/s, joint velocities.
+      B_command: ``(3,)`` the command as the robot sees it: base-frame linear velocity x, y (m/s)
+        and yaw rate (rad/s; with heading commands resolved from the heading error).
+    """
+
+    W_p: jnp.ndarray
+    quat: jnp.ndarray
+    B_v: jnp.ndarray
+    B_w: jnp.ndarray
+    B_g: jnp.ndarray
+    yaw: jnp.ndarray
+    q: jnp.ndarray
+    qd: jnp.ndarray
+    B_command: jnp.ndarray
+
+
+class Measurements(NamedTuple):
+    """What one control step measures after the physics, for one robot (``_measure``).
+
+    Attributes:
+      base: the ``BaseState``.
+      W_f_feet: ``(4, 3)`` N, contact force on each foot (FR, FL, RR, RL), world frame.
+      in_contact: ``(4,)`` bool, the foot's normal force exceeds ``min_contact_force``.
+      W_feet: ``(4, 3)`` m, foot positions from forward kinematics of ``base.q``, world frame.
+      n_collisions: ``()`` thighs and calves touching the terrain.
+      base_contact: ``()`` bool, a trunk test point is below the terrain.
+      tilt: ``()`` rad, angle between the base's z axis and the world's.
+      ground: ``()`` m, the ground height the base-height reward measures from.
+      margin: ``()`` m, the stability margin of ``EnvConfig.stability`` (0 for ``"none"``).
+    """
+
+    base: BaseState
+    W_f_feet: jnp.ndarray
+    in_contact: jnp.ndarray
+    W_feet: jnp.ndarray
+    n_collisions: jnp.ndarray
+    base_contact: jnp.ndarray
+    tilt: jnp.ndarray
+    ground: jnp.ndarray
+    margin: jnp.ndarray
 
 
 class _Episode(NamedTuple):
@@ -442,7 +555,7 @@ class LocomotionEnv:
             termination=zero,
             truncation=zero,
             W_command=ep.W_command,
-            action_history=jnp.zeros((3, 12), jnp.float32),
+            action_history=jnp.zeros((self.config.action_history_len, 12), jnp.float32),
             last_qd=zeros12,
             params=ep.params,
             push_force=jnp.zeros(3, jnp.float32),
@@ -455,20 +568,59 @@ class LocomotionEnv:
             metrics=metrics,
         )
 
+    # ------------------------------------------------------------------ measurement
+    def _measure_base(self, qpos, qvel, W_command) -> BaseState:
+        """The ``BaseState`` of ``qpos (nq,)``, ``qvel (nv,)`` and the stored command ``(3,)``."""
+        cfg, idx = self.config, self.index
+        quat = qpos[3:7]
+        yaw = frames.yaw_of(quat)
+        return BaseState(
+            W_p=qpos[0:3],
+            quat=quat,
+            B_v=frames.rotate_inverse(quat, qvel[0:3]),
+            B_w=qvel[3:6],
+            B_g=frames.rotate_inverse(quat, jnp.array([0.0, 0.0, -1.0])),
+            yaw=yaw,
+            q=qpos[idx.qpos_adr],
+            qd=qvel[idx.qvel_adr],
+            B_command=commands.command_observation(
+                commands.resolve_heading(W_command, yaw, cfg.commands), yaw, cfg.commands.mode
+            ),
+        )
+
+    def _measure(self, model, data, W_command) -> Measurements:
+        """Everything the rewards and the termination read after the physics of one step."""
+        cfg = self.config
+        base = self._measure_base(data.qpos, data.qvel, W_command)
+        W_f_feet = robot.foot_contact_forces(model, data, self.index)
+        in_contact = W_f_feet[:, 2] > cfg.min_contact_force
+        # hip, thigh, calf and foot origins of each leg from the measured angles, world frame
+        W_links = base.W_p + frames.rotate(
+            base.quat[None, None], kinematics.leg_body_positions(base.q)
+        )
+        W_feet = W_links[:, 3]
+        return Measurements(
+            base=base,
+            W_f_feet=W_f_feet,
+            in_contact=in_contact,
+            W_feet=W_feet,
+            n_collisions=self._leg_collisions(model, data, W_links),
+            base_contact=self._base_contact(base),
+            tilt=jnp.arccos(jnp.clip(-base.B_g[2], -1.0, 1.0)),
+            ground=self._ground_under_robot(data.qpos, base.yaw, W_feet, in_contact),
+            margin=self._stability_margin(data, W_feet, W_f_feet, in_contact),
+        )
+
+    def _base_contact(self, base: BaseState) -> jnp.ndarray:
+        """``()`` bool: a trunk test point (``trunk_contact_grid``) is below the terrain."""
+        W_points = base.W_p + frames.rotate(base.quat, self._trunk_corners)
+        ground = terrain_lib.sample_heights(self.grid, W_points[:, :2])
+        return jnp.any(W_points[:, 2] < ground)
+
     # ------------------------------------------------------------------ observation
     def _observe(self, key, qpos, qvel, W_command, last_action, params, push, contact):
         cfg, s = self.config, self.config.obs_scales
-        idx = self.index
-        quat = qpos[3:7]
-        B_v = frames.rotate_inverse(quat, qvel[0:3])
-        B_w = qvel[3:6]
-        B_g = frames.rotate_inverse(quat, jnp.array([0.0, 0.0, -1.0]))
-        q = qpos[idx.qpos_adr]
-        qd = qvel[idx.qvel_adr]
-        yaw = frames.yaw_of(quat)
-        cmd = commands.command_observation(
-            commands.resolve_heading(W_command, yaw, cfg.commands), yaw, cfg.commands.mode
-        )
+        base = self._measure_base(qpos, qvel, W_command)
         k = jax.random.split(key, 7)
         n = cfg.noise
 
@@ -477,25 +629,25 @@ class LocomotionEnv:
                 return x
             return x + jax.random.uniform(k[i], x.shape, minval=-scale, maxval=scale)
 
-        q_meas = noisy(3, q, 0.0 if n is None else n.dof_pos)
+        q_meas = noisy(3, base.q, 0.0 if n is None else n.dof_pos)
         proprio = jnp.concatenate(
             [
-                noisy(0, B_v, 0.0 if n is None else n.lin_vel) * s.lin_vel,
-                noisy(1, B_w, 0.0 if n is None else n.ang_vel) * s.ang_vel,
-                noisy(2, B_g, 0.0 if n is None else n.gravity),
-                cmd * jnp.asarray(s.command),
+                noisy(0, base.B_v, 0.0 if n is None else n.lin_vel) * s.lin_vel,
+                noisy(1, base.B_w, 0.0 if n is None else n.ang_vel) * s.ang_vel,
+                noisy(2, base.B_g, 0.0 if n is None else n.gravity),
+                base.B_command * jnp.asarray(s.command),
                 (q_meas - self.q_default) * s.dof_pos,
-                noisy(4, qd, 0.0 if n is None else n.dof_vel) * s.dof_vel,
+                noisy(4, base.qd, 0.0 if n is None else n.dof_vel) * s.dof_vel,
                 last_action,
             ]
         )
         scan = terrain_lib.height_scan(
-            self.grid, qpos[0:3], yaw, self.scan_xy, drift=params.heightmap_drift
+            self.grid, base.W_p, base.yaw, self.scan_xy, drift=params.heightmap_drift
         )
         scan = scan.at[..., 2].set(noisy(5, scan[..., 2], 0.0 if n is None else n.height))
         fmap = footmap.foot_map_from_joints(
             q_meas,
-            quat,
+            base.quat,
             self._scan_axes,
             weight=cfg.footmap.weight,
             sigma=cfg.footmap.sigma,
@@ -504,9 +656,9 @@ class LocomotionEnv:
             [
                 contact,
                 params.friction[None],
-                params.payload[None] / 2.0,
-                push / 30.0,
-                B_v,
+                params.payload[None] / cfg.privileged_payload_scale_kg,
+                push / cfg.privileged_push_scale_n,
+                base.B_v,
             ]
         )
         return Observation(proprio=proprio, scan_xyz=scan, footmap=fmap, privileged=privileged)
@@ -520,10 +672,11 @@ class LocomotionEnv:
         kd = rc.kd * state.params.kd_scale
         xfrc = jnp.zeros((self.mj_model.nbody, 6), jnp.float32)
         xfrc = xfrc.at[idx.trunk_body, 0:3].set(state.push_force)
+        max_lag = cfg.action_history_len - 1
 
         def substep(data, s):
             # the action issued at control step t reaches the motors `delay` substeps later
-            lag = jnp.clip((state.params.delay - s + cfg.substeps - 1) // cfg.substeps, 0, 2)
+            lag = jnp.clip((state.params.delay - s + cfg.substeps - 1) // cfg.substeps, 0, max_lag)
             a = history[lag]
             tau = robot.pd_torque(
                 a,
@@ -568,150 +721,163 @@ class LocomotionEnv:
     def step(self, state: EnvState, action: jnp.ndarray) -> EnvState:
         """Advance one robot by one control step (with auto-reset at the episode's end).
 
+        physics -> ``_measure`` -> ``_reward_terms`` -> ``_termination`` -> commands and pushes
+        within the episode -> ``_auto_reset`` -> ``_observe``.
+
         Args:
           state: the robot's state.
-          action: ``(12,)`` policy output; joint targets are ``q_default + 0.25 * action``.
+          action: ``(12,)`` policy output, clipped to ``+-config.action_clip``; joint targets are
+            ``q_default + config.robot.action_scale * action``.
 
         Returns:
           The next state. Where the episode ended (``termination`` or ``truncation``), the state
           is already the next episode's first; ``reward`` and the flags belong to the step taken.
         """
-        cfg, rc, idx = self.config, self.config.robot, self.index
+        cfg = self.config
         key, k_push, k_pushf, k_cmd, k_ep, k_lvl, k_obs = jax.random.split(state.key, 7)
-        action = jnp.clip(action, -100.0, 100.0)
+        action = jnp.clip(action, -cfg.action_clip, cfg.action_clip)
         data, taus, history, model = self._physics(state, action)
-
-        # -- measurements
-        qpos, qvel = data.qpos, data.qvel
-        quat = qpos[3:7]
-        B_v = frames.rotate_inverse(quat, qvel[0:3])
-        B_w = qvel[3:6]
-        B_g = frames.rotate_inverse(quat, jnp.array([0.0, 0.0, -1.0]))
-        q, qd = qpos[idx.qpos_adr], qvel[idx.qvel_adr]
-        yaw = frames.yaw_of(quat)
-        B_cmd = commands.command_observation(
-            commands.resolve_heading(state.W_command, yaw, cfg.commands), yaw, cfg.commands.mode
-        )
-        W_f_feet = robot.foot_contact_forces(model, data, idx)
-        in_contact = W_f_feet[:, 2] > cfg.min_contact_force
-        # hip, thigh, calf and foot origins of each leg from the measured angles, world frame
-        W_links = qpos[0:3] + frames.rotate(quat[None, None], kinematics.leg_body_positions(q))
-        W_feet = W_links[:, 3]
-        n_coll = self._leg_collisions(model, data, W_links)
-        W_corners = qpos[0:3] + frames.rotate(quat, self._trunk_corners)
-        ground_corners = terrain_lib.sample_heights(self.grid, W_corners[:, :2])
-        base_contact = jnp.any(W_corners[:, 2] < ground_corners)
-        tilt = jnp.arccos(jnp.clip(-B_g[2], -1.0, 1.0))
-        ground = self._ground_under_robot(qpos, yaw, W_feet, in_contact)
-        margin = self._stability_margin(data, W_feet, W_f_feet, in_contact)
-
-        # -- rewards
-        terms = rewards.RewardTerms(
-            lin_vel_tracking=rewards.lin_vel_tracking(
-                B_cmd[:2], B_v[:2], cfg.rewards.tracking_sigma
-            ),
-            ang_vel_tracking=rewards.ang_vel_tracking(B_cmd[2], B_w[2], cfg.rewards.tracking_sigma),
-            lin_vel_z=rewards.lin_vel_z(B_v),
-            ang_vel_xy=rewards.ang_vel_xy(B_w),
-            torques=rewards.torques(taus[-1]),
-            joint_acc=rewards.joint_acc(qd, state.last_qd, cfg.dt),
-            base_height=rewards.base_height(qpos[2] - ground, rc.base_height_target),
-            action_rate=rewards.action_rate(action, state.action_history[0]),
-            collisions=rewards.collisions(n_coll),
-            stumble=rewards.stumble(W_f_feet),
-            joint_error=rewards.joint_error(q, self.q_default),
-            stability=(
-                jnp.float32(0.0)
-                if cfg.stability == "none"
-                else stability.stability_reward(margin)
-            ),
-        )
+        m = self._measure(model, data, state.W_command)
+        terms = self._reward_terms(m, state, action, taus[-1])
         reward, weighted = rewards.total_reward(terms, cfg.rewards, cfg.dt)
 
-        # -- episode end
         step_count = state.step_count + 1
-        termination = base_contact | (tilt > cfg.max_tilt) | ~jnp.all(jnp.isfinite(qpos))
+        termination = self._termination(m, data.qpos)
         truncation = (step_count >= cfg.max_episode_steps) & ~termination
         done = termination | truncation
 
-        # -- commands and pushes within the episode
+        # within the episode: the command's resampling clock, pushes
         resample = (step_count % int(round(cfg.commands.resampling_time / cfg.dt))) == 0
         W_command = commands.resample_where(k_cmd, state.W_command, resample, cfg.commands)
         push_force, push_left, kick, kick_vel = self._update_push(k_push, k_pushf, state)
-        qvel = qvel.at[0:2].set(jnp.where(kick, kick_vel, qvel[0:2]))
-
-        # -- auto-reset: the curriculum moves the level, then a fresh episode replaces this one
+        qpos = data.qpos
+        qvel = data.qvel.at[0:2].set(jnp.where(kick, kick_vel, data.qvel[0:2]))
         distance = jnp.linalg.norm(qpos[0:2] - state.W_start_xy)
-        commanded = jnp.linalg.norm(state.W_command[:2]) * cfg.episode_length_s
-        new_level = terrain_lib.update_levels(
-            k_lvl,
-            state.terrain_level,
-            distance,
-            commanded,
-            tile_size=self.grid.tile_size,
-            num_levels=self._num_levels,
-        )
-        ep = self._sample_episode(k_ep, state.terrain_type, new_level)
-
-        def pick(fresh, kept):
-            return jnp.where(done, fresh, kept)
-
-        qpos_n = pick(ep.qpos, jnp.where(jnp.isfinite(qpos), qpos, 0.0))
-        qvel_n = pick(ep.qvel, jnp.where(jnp.isfinite(qvel), qvel, 0.0))
-        data = data.replace(
-            qpos=qpos_n,
-            qvel=qvel_n,
-            time=pick(0.0, data.time),
-            qacc_warmstart=pick(jnp.zeros_like(data.qacc_warmstart), data.qacc_warmstart),
-        )
-        params = jax.tree.map(pick, ep.params, state.params)
-        W_command = pick(ep.W_command, W_command)
-        history = pick(jnp.zeros_like(history), history)
-        push_force = pick(jnp.zeros(3), push_force)
-        push_left = pick(0, push_left)
-        obs = self._observe(
-            k_obs,
-            qpos_n,
-            qvel_n,
-            W_command,
-            history[0],
-            params,
-            push_force,
-            pick(jnp.zeros(4), in_contact.astype(jnp.float32)),
-        )
-        joint_power = jnp.sum(jnp.abs(taus[-1] * qd))
-        # the probe of the heading habit: is the command within 45 degrees of the robot's +x?
-        ahead, behind = commands.command_direction_flags(B_cmd[:2])
-        metrics = EnvMetrics(
-            reward_terms=weighted,
-            terrain_level=state.terrain_level.astype(jnp.float32),
-            distance=distance,
-            base_contact=base_contact.astype(jnp.float32),
-            margin=margin,
-            episode_done=done.astype(jnp.float32),
-            tracking_error=jnp.linalg.norm(B_cmd[:2] - B_v[:2]),
-            power=joint_power,
-            command_ahead=ahead.astype(jnp.float32),
-            command_behind=behind.astype(jnp.float32),
-        )
-        return EnvState(
-            data=data,
-            obs=obs,
+        stepped = state.replace(
+            data=data.replace(
+                qpos=jnp.where(jnp.isfinite(qpos), qpos, 0.0),
+                qvel=jnp.where(jnp.isfinite(qvel), qvel, 0.0),
+            ),
             reward=reward,
             termination=termination.astype(jnp.float32),
             truncation=truncation.astype(jnp.float32),
             W_command=W_command,
             action_history=history,
-            last_qd=pick(jnp.zeros(12), qd),
-            params=params,
+            last_qd=m.base.qd,
             push_force=push_force,
             push_steps_left=push_left,
-            terrain_type=state.terrain_type,
-            terrain_level=pick(new_level, state.terrain_level),
-            W_start_xy=pick(ep.W_start_xy, state.W_start_xy),
-            step_count=pick(0, step_count),
+            step_count=step_count,
             key=key,
-            metrics=metrics,
+            metrics=self._metrics(m, state, weighted, distance, done, taus[-1]),
+        )
+        nxt = self._auto_reset(k_ep, k_lvl, state, stepped, done, distance)
+        contact = jnp.where(done, jnp.zeros(4), m.in_contact.astype(jnp.float32))
+        obs = self._observe(
+            k_obs,
+            nxt.data.qpos,
+            nxt.data.qvel,
+            nxt.W_command,
+            nxt.action_history[0],
+            nxt.params,
+            nxt.push_force,
+            contact,
+        )
+        return nxt.replace(obs=obs)
+
+    def _reward_terms(self, m: Measurements, state: EnvState, action, tau) -> rewards.RewardTerms:
+        """The paper's reward terms, unweighted, of a step from ``state`` with ``action (12,)``
+        that ended in the measurements ``m`` with the joint torques ``tau (12,)`` N m."""
+        cfg, b = self.config, m.base
+        sigma = cfg.rewards.tracking_sigma
+        return rewards.RewardTerms(
+            lin_vel_tracking=rewards.lin_vel_tracking(b.B_command[:2], b.B_v[:2], sigma),
+            ang_vel_tracking=rewards.ang_vel_tracking(b.B_command[2], b.B_w[2], sigma),
+            lin_vel_z=rewards.lin_vel_z(b.B_v),
+            ang_vel_xy=rewards.ang_vel_xy(b.B_w),
+            torques=rewards.torques(tau),
+            joint_acc=rewards.joint_acc(b.qd, state.last_qd, cfg.dt),
+            base_height=rewards.base_height(b.W_p[2] - m.ground, cfg.robot.base_height_target),
+            action_rate=rewards.action_rate(action, state.action_history[0]),
+            collisions=rewards.collisions(m.n_collisions),
+            stumble=rewards.stumble(m.W_f_feet),
+            joint_error=rewards.joint_error(b.q, self.q_default),
+            stability=(
+                jnp.float32(0.0)
+                if cfg.stability == "none"
+                else stability.stability_reward(m.margin)
+            ),
+        )
+
+    def _termination(self, m: Measurements, qpos) -> jnp.ndarray:
+        """``()`` bool: the episode fails (base contact, tilt beyond ``max_tilt``, or a
+        non-finite ``qpos``)."""
+        return m.base_contact | (m.tilt > self.config.max_tilt) | ~jnp.all(jnp.isfinite(qpos))
+
+    def _metrics(self, m: Measurements, state, weighted, distance, done, tau) -> EnvMetrics:
+        """The step's ``EnvMetrics`` (``state``: the state the step started from)."""
+        b = m.base
+        # the probe of the heading habit: is the command within 45 degrees of the robot's +x?
+        ahead, behind = commands.command_direction_flags(b.B_command[:2])
+        return EnvMetrics(
+            reward_terms=weighted,
+            terrain_level=state.terrain_level.astype(jnp.float32),
+            distance=distance,
+            base_contact=m.base_contact.astype(jnp.float32),
+            margin=m.margin,
+            episode_done=done.astype(jnp.float32),
+            tracking_error=jnp.linalg.norm(b.B_command[:2] - b.B_v[:2]),
+            power=jnp.sum(jnp.abs(tau * b.qd)),
+            command_ahead=ahead.astype(jnp.float32),
+            command_behind=behind.astype(jnp.float32),
+        )
+
+    def _auto_reset(self, k_episode, k_level, prev: EnvState, nxt: EnvState, done, distance):
+        """Where ``done``: the curriculum moves the level, then a fresh episode replaces ``nxt``.
+
+        Args:
+          k_episode, k_level: PRNG keys of the new episode and of the level update.
+          prev: the state the step started from (its level and command judge the episode).
+          nxt: the stepped state (``obs`` not yet updated).
+          done: ``()`` bool, the episode ended at this step.
+          distance: ``()`` m, how far the robot got from its episode's start.
+
+        Returns:
+          ``nxt`` where not ``done``, else the next episode's first state (same ``reward``,
+          flags, metrics and key; ``obs`` still to be computed).
+        """
+        cfg = self.config
+        commanded = jnp.linalg.norm(prev.W_command[:2]) * cfg.episode_length_s
+        new_level = curriculum.update_levels(
+            k_level,
+            prev.terrain_level,
+            distance,
+            commanded,
+            tile_size=self.grid.tile_size,
+            num_levels=self._num_levels,
+        )
+        ep = self._sample_episode(k_episode, prev.terrain_type, new_level)
+
+        def pick(fresh, kept):
+            return jnp.where(done, fresh, kept)
+
+        data = nxt.data
+        data = data.replace(
+            qpos=pick(ep.qpos, data.qpos),
+            qvel=pick(ep.qvel, data.qvel),
+            time=pick(0.0, data.time),
+            qacc_warmstart=pick(jnp.zeros_like(data.qacc_warmstart), data.qacc_warmstart),
+        )
+        return nxt.replace(
+            data=data,
+            W_command=pick(ep.W_command, nxt.W_command),
+            action_history=pick(jnp.zeros_like(nxt.action_history), nxt.action_history),
+            last_qd=pick(jnp.zeros(12), nxt.last_qd),
+            params=jax.tree.map(pick, ep.params, nxt.params),
+            push_force=pick(jnp.zeros(3), nxt.push_force),
+            push_steps_left=pick(0, nxt.push_steps_left),
+            terrain_level=pick(new_level, nxt.terrain_level),
+            W_start_xy=pick(ep.W_start_xy, nxt.W_start_xy),
+            step_count=pick(0, nxt.step_count),
         )
 
     def _ground_under_robot(self, qpos, yaw, W_feet, in_contact) -> jnp.ndarray:

@@ -38,6 +38,7 @@ import numpy as np
 
 __all__ = [
     "RandomizationConfig",
+    "PAPER_PUSH_FORCE_N",
     "NO_RANDOMIZATION",
     "RobotParams",
     "restitution_to_damping_ratio",
@@ -48,6 +49,10 @@ __all__ = [
 ]
 
 Range = tuple[float, float] | None
+
+PAPER_PUSH_FORCE_N = 30.0
+"""N, the paper's external force range ``[-30, 30]^3`` (the value for ``push_force_n``, and the
+scale of the push in the environment's privileged observation)."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,6 +6,8 @@ MJX step costs about a minute to compile on a 2-core CPU.
 """
 
 import dataclasses
+import os
+import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -212,3 +214,39 @@ def test_reward_terms_sum_to_the_reward(env, fns, start):
 def test_config_rejects_unknown_stability_criterion():
     with pytest.raises(ValueError, match="'stability'"):
         env_lib.EnvConfig(stability="zmp")
+
+
+GOLDEN = pathlib.Path(__file__).parent / "data" / "env_golden.npz"
+
+
+def _golden_rollout(fns, start) -> dict[str, np.ndarray]:
+    """Three steps of random actions from ``start`` (every terrain, default randomization and
+    noise): what the step computes, flattened to named arrays."""
+    _, step = fns
+    out, s = {}, start
+    actions = jax.random.normal(jax.random.PRNGKey(11), (3, NUM_ROBOTS, 12))
+    for t in range(3):
+        s = step(s, actions[t])
+        parts = dict(qpos=s.data.qpos, qvel=s.data.qvel, reward=s.reward,
+                     termination=s.termination, proprio=s.obs.proprio,
+                     privileged=s.obs.privileged, scan_z=s.obs.scan_xyz[..., 2],
+                     footmap=s.obs.footmap.sum(axis=(1, 2)), W_command=s.W_command,
+                     push=s.push_force, **s.metrics._asdict())
+        parts.update(parts.pop("reward_terms")._asdict())
+        out.update({f"{t}/{k}": np.asarray(v) for k, v in parts.items()})
+    return out
+
+
+def test_the_step_reproduces_its_golden_values(fns, start):
+    """The step's outputs equal those of the step before it was split into named parts
+    (``_measure``, ``_reward_terms``, ``_termination``, ``_auto_reset``; the golden file was
+    written by this test at commit aac63f6, with ``JAXLOCO_WRITE_GOLDEN=<path>``). On this CPU
+    they agreed bit for bit; the tolerance leaves room for another XLA build."""
+    got = _golden_rollout(fns, start)
+    if os.environ.get("JAXLOCO_WRITE_GOLDEN"):
+        np.savez_compressed(os.environ["JAXLOCO_WRITE_GOLDEN"], **got)
+    want = np.load(GOLDEN)
+    assert sorted(want.files) == sorted(got)
+    assert np.abs(want["2/qpos"] - want["0/qpos"]).max() > 1e-3  # the robots move
+    for name in want.files:
+        np.testing.assert_allclose(got[name], want[name], rtol=1e-5, atol=1e-5, err_msg=name)

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from jaxloco import env as env_lib
-from jaxloco import rewards, robot, terrain
+from jaxloco import randomization, rewards, robot, terrain
 from jaxloco.randomization import NO_RANDOMIZATION
 
 DEFAULT = robot.RobotConfig()
@@ -43,9 +43,11 @@ ACTION = 0.5  # every joint
 QD_STUB = 0.1  # rad/s, every joint velocity the stub physics reports
 
 
-def _env(rc: robot.RobotConfig = DEFAULT, weights: rewards.RewardWeights | None = None):
+def _env(rc: robot.RobotConfig = DEFAULT, weights: rewards.RewardWeights | None = None,
+         **fields):
+    fields.setdefault("randomization", NO_RANDOMIZATION)
     cfg = env_lib.EnvConfig(robot=rc, rewards=weights or rewards.RewardWeights(), noise=None,
-                            randomization=NO_RANDOMIZATION)
+                            **fields)
     flat = terrain.grid_from_heights(np.zeros((30, 30)), horizontal_scale=0.1)  # 3 m x 3 m
     return env_lib.LocomotionEnv(cfg, grid=flat)
 
@@ -150,3 +152,58 @@ def test_build_model_and_the_env_default_to_the_same_terrain_collision():
     # and the choice shows: the legs add geoms
     assert len(colliding(robot.build_model(terrain_collision="feet+legs"))) > len(
         colliding(default))
+
+
+def test_actions_are_clipped_to_the_configs_action_clip(monkeypatch):
+    # The stub's PD law: tau = kp s clip(a) - kd qd = 40 * 0.25 * 0.2 - 1 * 0.1 = 1.9 (the
+    # default clip, 100, leaves the 0.5 action alone: 4.9, the test above).
+    _stub_physics(monkeypatch)
+    env = _env(action_clip=0.2)
+    nxt = jax.jit(env.step)(jax.jit(env.reset)(jax.random.key(0)), jnp.full(12, ACTION))
+    np.testing.assert_allclose(nxt.data.ctrl[env.index.actuator_ids], 1.9, rtol=1e-5)
+    np.testing.assert_allclose(nxt.action_history[0], 0.2)
+
+
+def test_the_action_history_holds_the_longest_delay(monkeypatch):
+    """A delay needs ``ceil(delay / substeps)`` older actions: a config whose delay range does
+    not fit ``action_history_len`` is refused (the lag was once clipped to 2 in silence), and one
+    that fits acts on the right old action."""
+    delayed = dataclasses.replace(NO_RANDOMIZATION, action_delay_s=(0.06, 0.06))  # 12 substeps
+    with pytest.raises(ValueError, match="action_history_len"):
+        env_lib.EnvConfig(randomization=delayed)  # 3 actions hold 2 x 4 = 8 substeps, 40 ms
+    env_lib.EnvConfig()  # the paper's 0..40 ms fits the default
+    _stub_physics(monkeypatch)
+    env = _env(randomization=delayed, action_history_len=4)
+    step = jax.jit(env.step)
+    state = jax.jit(env.reset)(jax.random.key(0))
+    assert state.action_history.shape == (4, 12) and int(state.params.delay) == 12
+    idx = env.index
+    # The last substep (s = 3) of step k applies the action of step k - (12 - 3 + 3) // 4 =
+    # k - 3: the zero history for the first three steps, then the first action (4.9 N m).
+    taus = []
+    for _ in range(4):
+        state = step(state, jnp.full(12, ACTION))
+        taus.append(np.asarray(state.data.ctrl[idx.actuator_ids]))
+    np.testing.assert_allclose(taus[:3], -QD_STUB * np.ones((3, 12)), rtol=1e-5)  # -kd qd
+    np.testing.assert_allclose(taus[3], 4.9, rtol=1e-5)
+
+
+def test_the_privileged_inputs_are_scaled_by_the_config(monkeypatch):
+    # Force pushes that start at every step (rate dt / interval >= 1) and a 1.5 kg payload.
+    _stub_physics(monkeypatch)
+    randomized = dataclasses.replace(NO_RANDOMIZATION, payload_kg=(1.5, 1.5),
+                                     push_force_n=30.0, push_interval_s=0.01)
+    env = _env(randomization=randomized, privileged_payload_scale_kg=4.0,
+               privileged_push_scale_n=10.0)
+    nxt = jax.jit(env.step)(jax.jit(env.reset)(jax.random.key(0)), jnp.zeros(12))
+    privileged = np.asarray(nxt.obs.privileged)
+    assert privileged.shape == (env_lib.NUM_PRIVILEGED,)
+    assert max(s.stop for s in env_lib.PRIVILEGED_SLICES.values()) == env_lib.NUM_PRIVILEGED
+    np.testing.assert_allclose(privileged[env_lib.PRIVILEGED_SLICES["payload"]], 1.5 / 4.0)
+    push = np.asarray(nxt.push_force)
+    assert np.abs(push).max() > 1.0  # a push is on
+    np.testing.assert_allclose(privileged[env_lib.PRIVILEGED_SLICES["push"]], push / 10.0,
+                               rtol=1e-6)
+    # the defaults: the paper's 2 kg and its push range, one constant
+    assert env_lib.EnvConfig().privileged_push_scale_n == randomization.PAPER_PUSH_FORCE_N
+

@@ -18,6 +18,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 __all__ = [
+    "TRACKING_SIGMA",
     "RewardWeights",
     "RewardTerms",
     "tracking_kernel",
@@ -34,6 +35,11 @@ __all__ = [
     "joint_error",
     "total_reward",
 ]
+
+
+TRACKING_SIGMA = 0.5
+"""The paper's tracking kernel width: ``phi(x) = exp(-|x|^2 / 0.5)`` (the one default of
+``RewardWeights.tracking_sigma`` and of the tracking functions' ``sigma``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,7 +64,7 @@ class RewardWeights:
     stumble: float = -0.1
     joint_error: float = -0.04
     stability: float = 1.0
-    tracking_sigma: float = 0.5
+    tracking_sigma: float = TRACKING_SIGMA
     only_positive_rewards: bool = True
 
 
@@ -79,7 +85,7 @@ class RewardTerms(NamedTuple):
     stability: jnp.ndarray
 
 
-def tracking_kernel(error: jnp.ndarray, sigma: float = 0.5) -> jnp.ndarray:
+def tracking_kernel(error: jnp.ndarray, sigma: float = TRACKING_SIGMA) -> jnp.ndarray:
     """``phi(x) = exp(-|x|^2 / sigma)`` over the last axis.
 
     Args:
@@ -92,7 +98,9 @@ def tracking_kernel(error: jnp.ndarray, sigma: float = 0.5) -> jnp.ndarray:
     return jnp.exp(-jnp.sum(jnp.square(error), axis=-1) / sigma)
 
 
-def lin_vel_tracking(B_cmd_xy: jnp.ndarray, B_v_xy: jnp.ndarray, sigma: float = 0.5):
+def lin_vel_tracking(
+    B_cmd_xy: jnp.ndarray, B_v_xy: jnp.ndarray, sigma: float = TRACKING_SIGMA
+) -> jnp.ndarray:
     """``phi(v_cmd_local - v_local)``, the linear velocity tracking reward.
 
     Args:
@@ -106,7 +114,9 @@ def lin_vel_tracking(B_cmd_xy: jnp.ndarray, B_v_xy: jnp.ndarray, sigma: float = 
     return tracking_kernel(B_cmd_xy - B_v_xy, sigma)
 
 
-def ang_vel_tracking(yaw_rate_cmd: jnp.ndarray, B_w_z: jnp.ndarray, sigma: float = 0.5):
+def ang_vel_tracking(
+    yaw_rate_cmd: jnp.ndarray, B_w_z: jnp.ndarray, sigma: float = TRACKING_SIGMA
+) -> jnp.ndarray:
     """``phi(w_cmd - w_yaw)``, the yaw-rate tracking reward.
 
     Args:

@@ -14,6 +14,7 @@ from the config to the torques and rewards, and one compilation then costs secon
 from __future__ import annotations
 
 import dataclasses
+import inspect
 
 import jax
 import jax.numpy as jnp
@@ -207,3 +208,22 @@ def test_the_privileged_inputs_are_scaled_by_the_config(monkeypatch):
     # the defaults: the paper's 2 kg and its push range, one constant
     assert env_lib.EnvConfig().privileged_push_scale_n == randomization.PAPER_PUSH_FORCE_N
 
+
+def test_tracking_sigma_has_one_default_and_reaches_the_tracking_rewards(monkeypatch):
+    default = rewards.RewardWeights().tracking_sigma
+    for fn in (rewards.tracking_kernel, rewards.lin_vel_tracking, rewards.ang_vel_tracking):
+        assert inspect.signature(fn).parameters["sigma"].default == default, fn.__name__
+    # exp(-e / 0.25) = exp(-e / 0.5) ** 2: halving sigma squares both tracking terms
+    _stub_physics(monkeypatch)
+    weights = rewards.RewardWeights()
+    env_a, env_b = _env(weights=weights), _env(weights=dataclasses.replace(weights,
+                                                                          tracking_sigma=0.25))
+    state = jax.jit(env_a.reset)(jax.random.key(0))
+    ta = jax.jit(env_a.step)(state, jnp.full(12, ACTION)).metrics.reward_terms
+    tb = jax.jit(env_b.step)(state, jnp.full(12, ACTION)).metrics.reward_terms
+    dt = env_a.config.dt
+    for name in ("lin_vel_tracking", "ang_vel_tracking"):
+        w = getattr(weights, name) * dt
+        a, b = float(getattr(ta, name)) / w, float(getattr(tb, name)) / w
+        assert a < 0.999, name  # the stub's velocities leave a tracking error to square
+        np.testing.assert_allclose(b, a ** 2, rtol=1e-5, err_msg=name)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import operator
+from typing import Literal, get_args
 
 import jax
 import jax.numpy as jnp
@@ -36,6 +37,7 @@ import numpy as np
 from jaxloco import _validate, frames
 
 __all__ = [
+    "CommandMode",
     "MODES",
     "CommandConfig",
     "PAPER_COMMANDS",
@@ -49,7 +51,10 @@ __all__ = [
     "command_direction_flags",
 ]
 
-MODES = ("global", "local")
+CommandMode = Literal["global", "local"]
+"""A command mode: ``"global"`` (world-frame command, the paper) or ``"local"`` (base frame)."""
+
+MODES: tuple[str, ...] = get_args(CommandMode)
 """The command modes: ``"global"`` (world-frame command, the paper) or ``"local"`` (base frame)."""
 
 
@@ -92,7 +97,7 @@ class CommandConfig:
     lin_vel_x: tuple[float, float] = (-1.0, 1.0)
     lin_vel_y: tuple[float, float] = (-1.0, 1.0)
     yaw_rate: tuple[float, float] = (-1.0, 1.0)
-    mode: str = "global"
+    mode: CommandMode = "global"
     resampling_time: float = 10.0
     zero_below: float = 0.2
     heading: tuple[float, float] | None = None
@@ -331,7 +336,9 @@ def local_to_world_command(cmd: jnp.ndarray, yaw: jnp.ndarray) -> jnp.ndarray:
     return _rotate_command("local_to_world_command", cmd, yaw, inverse=False)
 
 
-def command_observation(cmd: jnp.ndarray, yaw: jnp.ndarray, mode: str = "global") -> jnp.ndarray:
+def command_observation(
+    cmd: jnp.ndarray, yaw: jnp.ndarray, mode: CommandMode = "global"
+) -> jnp.ndarray:
     """The base-frame command the policy observes, whichever frame the stored command is in.
 
     Args:

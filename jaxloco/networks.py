@@ -83,7 +83,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple, get_args
 
 import flax.linen as nn
 import jax
@@ -99,6 +99,11 @@ from jaxloco.distributions import (  # re-exported: jaxloco.networks.gaussian_* 
 from jaxloco.observation import NUM_FEET, SCAN_SHAPE, Observation
 
 __all__ = [
+    "Encoder",
+    "Activation",
+    "ConvImpl",
+    "AttentionImpl",
+    "ComputeDtype",
     "ENCODERS",
     "NetworkConfig",
     "ActorCritic",
@@ -111,7 +116,18 @@ __all__ = [
     "gaussian_sample",
 ]
 
-ENCODERS = ("footmap_attention", "attention", "cnn", "mlp", "transformer", "proprio")
+Encoder = Literal["footmap_attention", "attention", "cnn", "mlp", "transformer", "proprio"]
+"""An encoder name (``NetworkConfig.encoder``)."""
+Activation = Literal["elu", "relu", "tanh"]
+"""A hidden-layer activation (``NetworkConfig.activation``)."""
+ConvImpl = Literal["auto", "xla", "im2col"]
+"""How the heightmap convolutions are computed (``NetworkConfig.conv_impl``)."""
+AttentionImpl = Literal["folded", "flax"]
+"""How the single-query attention is computed (``NetworkConfig.attention_impl``)."""
+ComputeDtype = Literal["float32", "bfloat16"]
+"""The heightmap encoders' computation dtype (``NetworkConfig.compute_dtype``)."""
+
+ENCODERS: tuple[str, ...] = get_args(Encoder)
 """The encoder names :func:`make_actor_critic` accepts."""
 
 _USES_SCAN = frozenset({"footmap_attention", "attention", "cnn", "mlp", "transformer"})
@@ -162,7 +178,7 @@ class NetworkConfig:
         The MLPs, the action distribution and the losses always run in float32.
     """
 
-    encoder: str = "footmap_attention"
+    encoder: Encoder = "footmap_attention"
     action_dim: int = 12
     d_model: int = 64
     cnn_channels: int = 16
@@ -170,7 +186,7 @@ class NetworkConfig:
     num_heads: int = 16
     policy_hidden: tuple[int, ...] = (512, 256, 128)
     critic_hidden: tuple[int, ...] = (512, 256, 128)
-    activation: str = "elu"
+    activation: Activation = "elu"
     init_std: float = 1.0
     critic_privileged: bool = True
     share_encoder: bool = False
@@ -181,14 +197,14 @@ class NetworkConfig:
     transformer_heads: int = 4
     transformer_mlp_ratio: int = 2
     policy_head_scale: float = 0.01
-    conv_impl: str = "auto"
-    attention_impl: str = "folded"
-    compute_dtype: str = "float32"
+    conv_impl: ConvImpl = "auto"
+    attention_impl: AttentionImpl = "folded"
+    compute_dtype: ComputeDtype = "float32"
 
 
-_DTYPES = {"float32": None, "bfloat16": jnp.bfloat16}
+_DTYPES: dict[ComputeDtype, Any] = {"float32": None, "bfloat16": jnp.bfloat16}
 
-_ACTIVATIONS: dict[str, Callable[[jnp.ndarray], jnp.ndarray]] = {
+_ACTIVATIONS: dict[Activation, Callable[[jnp.ndarray], jnp.ndarray]] = {
     "elu": nn.elu,
     "relu": nn.relu,
     "tanh": jnp.tanh,
@@ -237,7 +253,7 @@ class _Conv(nn.Module):
     features: int
     kernel_size: tuple[int, int]
     strides: int = 1
-    impl: str = "auto"
+    impl: ConvImpl = "auto"
     dtype: Any = None
 
     @nn.compact
@@ -334,7 +350,7 @@ class _SingleQueryAttention(nn.Module):
 class _MLP(nn.Module):
     hidden: Sequence[int]
     out: int
-    activation: str
+    activation: Activation
     out_scale: float = 1.0
 
     @nn.compact
@@ -508,9 +524,9 @@ def _check_config(cfg: NetworkConfig) -> None:
         raise ValueError(
             f"{fn}: argument 'config.encoder' is {cfg.encoder!r}; expected one of {ENCODERS}"
         )
-    for name, allowed in (("conv_impl", ("auto", "xla", "im2col")),
-                          ("attention_impl", ("folded", "flax")),
-                          ("compute_dtype", tuple(_DTYPES))):
+    for name, allowed in (("conv_impl", get_args(ConvImpl)),
+                          ("attention_impl", get_args(AttentionImpl)),
+                          ("compute_dtype", get_args(ComputeDtype))):
         if getattr(cfg, name) not in allowed:
             raise ValueError(
                 f"{fn}: argument 'config.{name}' is {getattr(cfg, name)!r}; "

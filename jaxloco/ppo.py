@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple, get_args
 
 import jax
 import jax.numpy as jnp
@@ -67,6 +67,8 @@ from jaxloco.distributions import gaussian_entropy, gaussian_kl, gaussian_log_pr
 from jaxloco.observation import Observation
 
 __all__ = [
+    "Schedule",
+    "AdvantageNormalization",
     "ENTROPY_COEF_BY_STAGE",
     "PPOConfig",
     "TrainState",
@@ -84,6 +86,11 @@ __all__ = [
 ]
 
 Params = Any
+
+Schedule = Literal["adaptive", "fixed"]
+"""The learning-rate schedule (``PPOConfig.schedule``): rsl_rl's KL rule or a fixed rate."""
+AdvantageNormalization = Literal["batch", "minibatch", "none"]
+"""Where the advantages are normalised (``PPOConfig.advantage_normalization``)."""
 
 ENTROPY_COEF_BY_STAGE = {1: 0.005, 2: 0.002}
 """The paper's entropy coefficient per training stage (its PPO table)."""
@@ -126,11 +133,11 @@ class PPOConfig:
     value_coef: float = 1.0
     clip_value_loss: bool = True
     max_grad_norm: float = 1.0
-    schedule: str = "adaptive"
+    schedule: Schedule = "adaptive"
     lr_min: float = 1e-5
     lr_max: float = 1e-2
     lr_factor: float = 1.5
-    advantage_normalization: str = "batch"
+    advantage_normalization: AdvantageNormalization = "batch"
     normalize_observations: bool = True
     normalized_fields: tuple[str, ...] = ("proprio", "privileged")
     obs_clip: float = 10.0
@@ -457,11 +464,11 @@ class _LossAux(NamedTuple):
 
 def _check_config(cfg: PPOConfig) -> None:
     fn = "make_ppo"
-    if cfg.schedule not in ("adaptive", "fixed"):
+    if cfg.schedule not in get_args(Schedule):
         raise ValueError(
             f"{fn}: argument 'config.schedule' is {cfg.schedule!r}; expected 'adaptive' or 'fixed'"
         )
-    if cfg.advantage_normalization not in ("batch", "minibatch", "none"):
+    if cfg.advantage_normalization not in get_args(AdvantageNormalization):
         raise ValueError(
             f"{fn}: argument 'config.advantage_normalization' is "
             f"{cfg.advantage_normalization!r}; expected 'batch', 'minibatch' or 'none'"

@@ -55,6 +55,7 @@ from jaxloco import frames
 from jaxloco import terrain as terrain_lib
 from jaxloco.env import EnvConfig, LocomotionEnv
 from jaxloco.networks import NetworkConfig, make_actor_critic
+from jaxloco.observation import PROPRIO_SLICES
 from jaxloco.ppo import PPO, PPOConfig, make_ppo
 from jaxloco.randomization import NO_RANDOMIZATION
 
@@ -87,11 +88,6 @@ __all__ = [
 CSV_COLUMNS = ("protocol", "method", "terrain", "level", "velocity", "success", "survival",
                "tracking_error", "power", "n")
 """Columns of the results CSV; success and survival are fractions in [0, 1]."""
-
-_PROPRIO_COMMAND = slice(9, 12)
-"""Where the command sits in ``Observation.proprio`` (``jaxloco.observation.PROPRIO_DIM``'s
-documented order: base lin vel 3, base ang vel 3, projected gravity 3, command 3, ...)."""
-
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
@@ -420,7 +416,7 @@ def set_commands(env: LocomotionEnv, state, velocity: jnp.ndarray,
                  else B_command)
     seen = commands_lib.command_observation(W_command, yaw, mode)
     seen = seen * jnp.asarray(env.config.obs_scales.command, jnp.float32)
-    proprio = state.obs.proprio.at[:, _PROPRIO_COMMAND].set(seen)
+    proprio = state.obs.proprio.at[:, PROPRIO_SLICES["command"]].set(seen)
     return state.replace(W_command=W_command, obs=state.obs._replace(proprio=proprio))
 
 
@@ -444,6 +440,57 @@ class RobotOutcome(NamedTuple):
     steps: jnp.ndarray
 
 
+def _first_episode_scan(env, apply, params, state, num_steps: int, accumulate, acc):
+    """The one masked rollout of both protocols: ``num_steps`` control steps of ``apply`` from
+    the batched ``state`` (leaves ``(N, ...)``), each robot followed through its first episode.
+
+    ``accumulate(acc, t, state, action, active) -> (acc, out)`` sees the state after step ``t``
+    and ``active (N,)``, the robots still in their first episode when step ``t`` began (a robot
+    drops out after the step its episode ends, by termination or time-out). Returns the final
+    ``acc`` and the ``out`` of every step stacked along a leading ``(num_steps,)`` axis.
+    """
+    step = jax.vmap(env.step)
+
+    def body(carry, t):
+        state, active, acc = carry
+        action = apply(params, state.obs)
+        state = step(state, action)
+        acc, out = accumulate(acc, t, state, action, active)
+        ended = (state.termination > 0) | (state.truncation > 0)
+        return (state, active & ~ended, acc), out
+
+    n = state.termination.shape[0]
+    (_, _, acc), outs = jax.lax.scan(body, (state, jnp.ones(n, bool), acc), jnp.arange(num_steps))
+    return acc, outs
+
+
+def _accumulate_outcome(acc: RobotOutcome, t, state, action, active):
+    del t, action
+    m = state.metrics
+    term = state.termination > 0
+    acc = RobotOutcome(
+        terminated=acc.terminated | (active & term),
+        base_contact=acc.base_contact | (active & (m.base_contact > 0)),
+        distance=jnp.where(active, m.distance, acc.distance),
+        tracking_error_sum=acc.tracking_error_sum + jnp.where(active, m.tracking_error, 0.0),
+        power_sum=acc.power_sum + jnp.where(active, m.power, 0.0),
+        steps=acc.steps + active.astype(jnp.int32),
+    )
+    return acc, None
+
+
+@functools.partial(jax.jit, static_argnames=("apply", "num_steps"))
+def _protocol_rollout(env, params, keys, column, velocity, *, apply, num_steps) -> RobotOutcome:
+    """:func:`make_rollout`'s rollout; ``env`` is an argument (a pytree), not a closure."""
+    state = jax.vmap(env.reset_at)(keys, column, jnp.zeros_like(column))
+    state = set_commands(env, state, velocity)
+    n = column.shape[0]
+    f0, b0 = jnp.zeros(n, jnp.float32), jnp.zeros(n, bool)
+    acc0 = RobotOutcome(b0, b0, f0, f0, f0, jnp.zeros(n, jnp.int32))
+    acc, _ = _first_episode_scan(env, apply, params, state, num_steps, _accumulate_outcome, acc0)
+    return acc
+
+
 def make_rollout(env, apply: Callable, num_steps: int):
     """A jitted ``rollout(params, keys (N,), column (N,), velocity (N,)) -> RobotOutcome``.
 
@@ -452,48 +499,28 @@ def make_rollout(env, apply: Callable, num_steps: int):
     ``apply(params, obs)`` and accumulates the first episode's outcome (a robot is masked from
     the step its episode ends, by termination or time-out).
 
+    The environment is passed to one module-level jitted function as an argument (a pytree:
+    its terrain and model arrays are inputs of the compiled program, not constants), so every
+    ``make_rollout`` of equal environments, ``apply`` and ``num_steps`` shares one compilation.
+
     Args:
-      env: the evaluation environment, or anything with its ``reset_at`` / ``step`` for one
+      env: the evaluation environment, or any pytree with its ``reset_at`` / ``step`` for one
         robot, ``config.commands.mode``, ``config.obs_scales.command`` and metrics with
         ``distance``, ``base_contact``, ``tracking_error`` and ``power``.
-      apply: ``apply(params, obs (N, ...)) -> (N, A)``, pure.
+      apply: ``apply(params, obs (N, ...)) -> (N, A)``, pure and hashable (a function object).
       num_steps: control steps to simulate (the episode length).
 
     Returns:
       The jitted rollout; its inputs are ``keys (N,)`` PRNG keys, ``column (N,)`` int32 grid
       columns and ``velocity (N,)`` float32 m/s; its output a :class:`RobotOutcome` ``(N,)``.
     """
-    step = jax.vmap(env.step)
+    return functools.partial(_protocol_rollout, env, apply=apply, num_steps=num_steps)
 
-    def rollout(params, keys, column, velocity):
-        state = jax.vmap(env.reset_at)(keys, column, jnp.zeros_like(column))
-        state = set_commands(env, state, velocity)
-        n = column.shape[0]
-        f0, b0 = jnp.zeros(n, jnp.float32), jnp.zeros(n, bool)
-        init = (state, jnp.ones(n, bool),
-                RobotOutcome(b0, b0, f0, f0, f0, jnp.zeros(n, jnp.int32)))
 
-        def body(c, _):
-            state, active, acc = c
-            state = step(state, apply(params, state.obs))
-            m = state.metrics
-            term = state.termination > 0
-            ended = term | (state.truncation > 0)
-            acc = RobotOutcome(
-                terminated=acc.terminated | (active & term),
-                base_contact=acc.base_contact | (active & (m.base_contact > 0)),
-                distance=jnp.where(active, m.distance, acc.distance),
-                tracking_error_sum=acc.tracking_error_sum + jnp.where(active, m.tracking_error,
-                                                                      0.0),
-                power_sum=acc.power_sum + jnp.where(active, m.power, 0.0),
-                steps=acc.steps + active.astype(jnp.int32),
-            )
-            return (state, active & ~ended, acc), None
-
-        (_, _, acc), _ = jax.lax.scan(body, init, None, length=num_steps)
-        return acc
-
-    return jax.jit(rollout)
+def _robot_keys(seed: int, robots) -> jax.Array:
+    """``(N,)`` PRNG keys, robot ``i``'s is ``fold_in(PRNGKey(seed), i)``."""
+    base = jax.random.PRNGKey(seed)
+    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(robots))
 
 
 def run_robots(rollout, params, task: Task, batch_size: int, seed: int = 0,
@@ -515,7 +542,6 @@ def run_robots(rollout, params, task: Task, batch_size: int, seed: int = 0,
     """
     total = task.column.shape[0]
     batch = min(batch_size, total)
-    base = jax.random.PRNGKey(seed)
     chunks = []
     starts = range(0, total, batch)
     if progress:
@@ -524,7 +550,7 @@ def run_robots(rollout, params, task: Task, batch_size: int, seed: int = 0,
         starts = tqdm(starts, desc="evaluating", unit="chunk")
     for start in starts:
         idx = np.arange(start, start + batch) % total  # pad by wrapping
-        keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(idx))
+        keys = _robot_keys(seed, idx)
         out = rollout(params, keys, jnp.asarray(task.column[idx]), jnp.asarray(task.velocity[idx]))
         valid = min(batch, total - start)
         chunks.append(jax.tree.map(lambda x, v=valid: np.asarray(x)[:v], out))
@@ -578,29 +604,46 @@ def summarize(outcome: RobotOutcome, task: Task, cfg: EvalConfig, method: str) -
     return rows
 
 
-_ENVS: dict[tuple, tuple[LocomotionEnv, Task]] = {}
+@functools.lru_cache(maxsize=4)
+def _eval_env(base: EnvConfig, cfg: EvalConfig,
+              random_heading: bool = False) -> tuple[LocomotionEnv, Task]:
+    """The evaluation environment for ``(base, cfg)`` (spawn headings uniform in ``[-pi, pi]``
+    with ``random_heading``) and its tasks; the last few are kept (``lru_cache``), so evaluating
+    several checkpoints of one run builds the grid and the model once."""
+    env_cfg = eval_env_config(base, cfg)
+    task = make_tasks(cfg)
+    grid = build_eval_grid(jax.random.PRNGKey(cfg.terrain_seed), cfg.terrain, task.columns,
+                           _rows_needed(cfg, env_cfg.spawn_xy_range))
+    if random_heading:
+        env_cfg = dataclasses.replace(env_cfg, spawn_yaw_range=math.pi)
+    return LocomotionEnv(env_cfg, grid=grid), task
 
 
-def _eval_env(base: EnvConfig, cfg: EvalConfig) -> tuple[LocomotionEnv, Task]:
-    """The evaluation environment for ``(base, cfg)``, built once per process."""
-    key = (base, cfg)
-    if key not in _ENVS:
-        env_cfg = eval_env_config(base, cfg)
-        task = make_tasks(cfg)
-        grid = build_eval_grid(jax.random.PRNGKey(cfg.terrain_seed), cfg.terrain, task.columns,
-                               _rows_needed(cfg, env_cfg.spawn_xy_range))
-        _ENVS[key] = (LocomotionEnv(env_cfg, grid=grid), task)
-    return _ENVS[key]
+@jax.jit
+def _reset_one(env: LocomotionEnv, key: jax.Array):
+    return env.reset(key)
 
 
-_ROLLOUTS: dict[tuple, Callable] = {}
+@jax.jit
+def _reset_at_one(env: LocomotionEnv, key: jax.Array, column, row):
+    return env.reset_at(key, column, row)
+
+
+@jax.jit
+def _step_one(env: LocomotionEnv, state, action):
+    return env.step(state, action)
+
+
+@functools.partial(jax.jit, static_argnames="apply")
+def _act(params, obs, *, apply):
+    return apply(params, obs)
 
 
 def _resolve(policy: Policy | Callable[[Any], Policy], env) -> Policy:
     """A :class:`Policy`, loading it with an observation of ``env`` if it is a loader."""
     if isinstance(policy, Policy):
         return policy
-    return policy(jax.jit(env.reset)(jax.random.PRNGKey(0)).obs)
+    return policy(_reset_one(env, jax.random.PRNGKey(0)).obs)
 
 
 def evaluate_policy(policy: Policy | Callable[[Any], Policy], base: EnvConfig, cfg: EvalConfig,
@@ -621,11 +664,8 @@ def evaluate_policy(policy: Policy | Callable[[Any], Policy], base: EnvConfig, c
     """
     env, task = _eval_env(base, cfg)
     policy = _resolve(policy, env)
-    num_steps = env.config.max_episode_steps
-    key = (id(env), policy.apply, num_steps)
-    if key not in _ROLLOUTS:
-        _ROLLOUTS[key] = make_rollout(env, policy.apply, num_steps)
-    outcome = run_robots(_ROLLOUTS[key], policy.params, task, cfg.batch_size, cfg.seed, progress)
+    rollout = make_rollout(env, policy.apply, env.config.max_episode_steps)
+    outcome = run_robots(rollout, policy.params, task, cfg.batch_size, cfg.seed, progress)
     return summarize(outcome, task, cfg, policy.name)
 
 
@@ -667,53 +707,48 @@ def direction_sweep(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
     cfg = EvalConfig(terrains=(terrain_name,), levels=(level,), num_robots=num_robots,
                      duration_s=duration_s, velocity=velocity, sweep_terrain=None,
                      batch_size=num_robots, seed=seed)
-    env, _ = _eval_env(base, cfg)
-    if random_heading:
-        env = LocomotionEnv(dataclasses.replace(env.config, spawn_yaw_range=math.pi),
-                            grid=env.grid)
+    env, _ = _eval_env(base, cfg, random_heading)
     policy = _resolve(policy, env)
     num_steps = env.config.max_episode_steps
-    half = num_steps // 2
-    step = jax.vmap(env.step)
-
-    @jax.jit
-    def run(params, keys, direction):
-        n = keys.shape[0]
-        state = jax.vmap(env.reset_at)(keys, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
-        yaw0 = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
-        state = set_commands(env, state, jnp.full(n, velocity, jnp.float32), direction, yaw0)
-        W_unit = state.W_command[:, :2] / velocity
-        if env.config.commands.mode == "local":  # the stored command is in the spawn frame
-            W_unit = frames.yaw_to_world_xy(W_unit, yaw0)
-
-        def body(c, t):
-            state, alive = c
-            action = policy.apply(params, state.obs)
-            state = step(state, action)
-            v = state.data.qvel[:, :2]
-            late = (t >= half) & alive
-            out = (jnp.where(alive, jnp.linalg.norm(v, axis=-1) * env.config.dt, 0.0),
-                   jnp.where(late, jnp.sum(v * W_unit, axis=-1), 0.0),
-                   jnp.where(late, state.data.qpos[:, 2], 0.0), late.astype(jnp.float32),
-                   jnp.max(jnp.abs(action), axis=-1))
-            ended = (state.termination > 0) | (state.truncation > 0)
-            return (state, alive & ~ended), (out, alive & (state.termination > 0))
-
-        init = (state, jnp.ones(n, bool))
-        _, ((path, along, z, late, amax), failed) = jax.lax.scan(body, init,
-                                                                  jnp.arange(num_steps))
-        count = jnp.maximum(late.sum(), 1.0)
-        return dict(path_m=path.sum(0).mean(), speed_along=along.sum() / count,
-                    base_z=z.sum() / count, max_abs_action=amax.mean(),
-                    survival=1.0 - failed.any(0).mean())
-
-    base_key = jax.random.PRNGKey(seed)
-    keys = jax.vmap(lambda i: jax.random.fold_in(base_key, i))(jnp.arange(num_robots))
+    keys = _robot_keys(seed, np.arange(num_robots))
     rows = []
     for deg in directions_deg:
-        out = run(policy.params, keys, jnp.float32(np.deg2rad(deg)))
+        out = _sweep_rollout(env, policy.params, keys, jnp.float32(np.deg2rad(deg)),
+                             jnp.float32(velocity), apply=policy.apply, num_steps=num_steps)
         rows.append({"direction_deg": float(deg), **{k: float(v) for k, v in out.items()}})
     return rows
+
+
+def _accumulate_sweep(W_unit, half: int, dt: float):
+    def accumulate(acc, t, state, action, alive):
+        v = state.data.qvel[:, :2]
+        late = (t >= half) & alive
+        out = (jnp.where(alive, jnp.linalg.norm(v, axis=-1) * dt, 0.0),
+               jnp.where(late, jnp.sum(v * W_unit, axis=-1), 0.0),
+               jnp.where(late, state.data.qpos[:, 2], 0.0), late.astype(jnp.float32),
+               jnp.max(jnp.abs(action), axis=-1))
+        return acc, (out, alive & (state.termination > 0))
+
+    return accumulate
+
+
+@functools.partial(jax.jit, static_argnames=("apply", "num_steps"))
+def _sweep_rollout(env, params, keys, direction, velocity, *, apply, num_steps) -> dict:
+    """:func:`direction_sweep`'s rollout for one direction (rad) and speed (m/s)."""
+    n = keys.shape[0]
+    state = jax.vmap(env.reset_at)(keys, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
+    yaw0 = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
+    state = set_commands(env, state, jnp.full(n, velocity, jnp.float32), direction, yaw0)
+    W_unit = state.W_command[:, :2] / velocity
+    if env.config.commands.mode == "local":  # the stored command is in the spawn frame
+        W_unit = frames.yaw_to_world_xy(W_unit, yaw0)
+    accumulate = _accumulate_sweep(W_unit, num_steps // 2, env.config.dt)
+    _, ((path, along, z, late, amax), failed) = _first_episode_scan(
+        env, apply, params, state, num_steps, accumulate, None)
+    count = jnp.maximum(late.sum(), 1.0)
+    return dict(path_m=path.sum(0).mean(), speed_along=along.sum() / count,
+                base_z=z.sum() / count, max_abs_action=amax.mean(),
+                survival=1.0 - failed.any(0).mean())
 
 
 # --------------------------------------------------------------------------------------------
@@ -911,9 +946,7 @@ def render_gif(
                      seed=seed, terrain_seed=terrain_seed)
     env, _ = _eval_env(base, cfg)
     policy = _resolve(policy, env)
-    step = jax.jit(env.step)
-    state = jax.jit(env.reset_at)(jax.random.PRNGKey(seed), jnp.int32(0), jnp.int32(0))
-    act = jax.jit(lambda p, o: policy.apply(p, o))
+    state = _reset_at_one(env, jax.random.PRNGKey(seed), jnp.int32(0), jnp.int32(0))
     try:
         renderer = mujoco.Renderer(env.mj_model, height=size[1], width=size[0])
     except Exception as e:  # noqa: BLE001 - any GL failure means: no video here
@@ -932,7 +965,7 @@ def render_gif(
     frames = []
     every = max(1, round(0.04 / env.config.dt))  # 25 frames per second
     for t in range(env.config.max_episode_steps):
-        state = step(state, act(policy.params, state.obs))
+        state = _step_one(env, state, _act(policy.params, state.obs, apply=policy.apply))
         if t % every:
             continue
         data.qpos[:] = np.asarray(state.data.qpos)

@@ -4,6 +4,8 @@ first-episode mask, the evaluation grid, and the CSV / Markdown / plot writers."
 from __future__ import annotations
 
 import csv
+import logging
+import re
 
 import jax
 import jax.numpy as jnp
@@ -13,6 +15,7 @@ import pytest
 from jaxloco import evaluation as ev
 from jaxloco import terrain
 from jaxloco.env import EnvConfig
+from jaxloco.observation import PROPRIO_SLICES
 
 SMALL = ev.EvalConfig(terrains=("smooth",), levels=(0,), num_robots=4, duration_s=2.0,
                       sweep_terrain=None, batch_size=8)
@@ -91,6 +94,8 @@ def _toy_env(fail_at: int):
             return S(x, jnp.where(term, 0, t), s.obs, s.W_command, term.astype(jnp.float32),
                      jnp.float32(0.0), m)
 
+    # the rollouts take the environment as a jit argument: a pytree (this one has no arrays)
+    jax.tree_util.register_static(Env)
     return Env()
 
 
@@ -145,17 +150,30 @@ def test_set_commands_points_the_command_in_the_robots_frame():
                                    jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
     direction = jnp.array([0.0, np.pi / 2, np.pi])
     state = ev.set_commands(env, state, jnp.full(n, 0.5), direction)
-    seen = np.asarray(state.obs.proprio[:, 9:12]) / np.array([2.0, 2.0, 0.25])
+    seen = (np.asarray(state.obs.proprio[:, PROPRIO_SLICES["command"]])
+            / np.asarray(env.config.obs_scales.command))
     want = np.stack([0.5 * np.cos(direction), 0.5 * np.sin(direction), np.zeros(n)], -1)
     np.testing.assert_allclose(seen, want, atol=1e-5)  # facing +x: world and robot frame agree
     np.testing.assert_allclose(np.asarray(state.W_command), want, atol=1e-5)
 
 
-def test_a_policy_that_ignores_commands_moves_the_same_whatever_the_direction():
+def test_a_policy_that_ignores_commands_moves_the_same_whatever_the_direction(caplog):
     """The standing policy: same robots in every direction, so the same path; its small drift
-    while settling projects with opposite signs on opposite commands."""
-    rows = ev.direction_sweep(ev.constant_policy("zero"), EnvConfig(), (0, 90, 180),
-                              num_robots=2, duration_s=1.0)
+    while settling projects with opposite signs on opposite commands. A second sweep reuses the
+    first one's compilation (it once defined a new jitted closure, so an MJX compile, per call)."""
+    def sweep(directions):
+        return ev.direction_sweep(ev.constant_policy("zero"), EnvConfig(), directions,
+                                  num_robots=2, duration_s=1.0)
+
+    with jax.log_compiles(), caplog.at_level(logging.WARNING, logger="jax"):
+        rows = sweep((0, 90, 180))
+        first = [r.getMessage() for r in caplog.records if "Finished tracing" in r.getMessage()]
+        caplog.clear()
+        again_rows = sweep((45,))
+        again = [r.getMessage() for r in caplog.records if "Finished tracing" in r.getMessage()]
+    assert any("_sweep_rollout" in m for m in first), "this check would see no trace at all"
+    assert not again, again
+    assert again_rows[0]["survival"] == 1.0
     assert [r["direction_deg"] for r in rows] == [0.0, 90.0, 180.0]
     ahead, left, back = rows
     assert ahead["path_m"] == left["path_m"] == back["path_m"] < 0.3
@@ -164,6 +182,22 @@ def test_a_policy_that_ignores_commands_moves_the_same_whatever_the_direction():
     for r in rows:
         assert r["survival"] == 1.0 and r["max_abs_action"] == 0.0
         assert 0.2 < r["base_z"] < 0.45  # standing on its legs
+
+
+def test_the_rollout_takes_the_terrain_as_an_argument_not_a_constant():
+    """The compiled rollout reads the heightfield from its inputs: no constant in its program is
+    anywhere near the grid's size (closing over the environment baked it in as one)."""
+    env, task = ev._eval_env(EnvConfig(), SMALL)
+    n = 2
+    lowered = ev._protocol_rollout.lower(
+        env, ev.DUMMY_ACTIONS["zero"], jax.random.split(jax.random.PRNGKey(0), n),
+        jnp.zeros(n, jnp.int32), jnp.ones(n), apply=ev._constant_apply, num_steps=2)
+    text = lowered.as_text()
+    cells = env.grid.heights.size
+    assert cells > 10_000  # a check that a grid-sized constant would fail
+    constants = re.findall(r"stablehlo\.constant dense<(.*?)> :", text)
+    assert constants, "no constants found: the pattern no longer matches the printed program"
+    assert max(len(c) for c in constants) < cells, "a grid-sized constant in the program"
 
 
 def test_eval_grid_columns_hold_one_level_along_x():

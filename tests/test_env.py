@@ -144,8 +144,10 @@ def test_a_robot_turning_in_place_sees_its_world_command_rotate(env, fns, start)
     expected = commands.world_to_local_command(world_cmd, yaw_now)
     scale = jnp.asarray(env.config.obs_scales.command)
     observed = s.obs.proprio[:, PROPRIO_SLICES["command"]] / scale
-    # the observation noise is off for commands, so this is exact up to float32
-    np.testing.assert_allclose(observed, expected, atol=1e-4)
+    # the observation noise is off for commands, so this is exact up to float32. Only the linear
+    # part: with the default heading commands the third entry is the yaw rate towards the
+    # stored target heading (test_heading_commands_turn_the_robot_towards_its_target_heading)
+    np.testing.assert_allclose(observed[:, :2], expected[:, :2], atol=1e-4)
     # it really rotates: robots facing away from +x see a negative forward command
     back = np.asarray(jnp.abs(yaw_now) > 2.0)
     assert back.sum() >= 2 and (~back).sum() >= 2

@@ -94,7 +94,9 @@ def test_the_control_fields_reach_the_spawn_torques_and_reward(rc, monkeypatch):
     # With the stub physics the PD law is a worked example: the torques written into ctrl at
     # the last substep are tau = clip(kp (q0 + s a - q) - kd qd, +-limit) with q = q0.
     _stub_physics(monkeypatch)
-    env = _env(rc)
+    # the base height over the flat ground, z itself: "scan_mean" measures from the ground under
+    # the scan (0 here); the default, "feet", from the feet, which the stub leaves in the air
+    env = _env(rc, base_height_reference="scan_mean")
     state = jax.jit(env.reset)(jax.random.key(0))
     idx = env.index
     # the spawn: trunk start_height above the (zero) ground, joints at the default angles

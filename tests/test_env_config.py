@@ -14,6 +14,7 @@ from the config to the torques and rewards, and one compilation then costs secon
 from __future__ import annotations
 
 import dataclasses
+import inspect
 
 import jax
 import jax.numpy as jnp
@@ -22,7 +23,7 @@ import numpy as np
 import pytest
 
 from jaxloco import env as env_lib
-from jaxloco import rewards, robot, terrain
+from jaxloco import randomization, rewards, robot, terrain
 from jaxloco.randomization import NO_RANDOMIZATION
 
 DEFAULT = robot.RobotConfig()
@@ -43,9 +44,11 @@ ACTION = 0.5  # every joint
 QD_STUB = 0.1  # rad/s, every joint velocity the stub physics reports
 
 
-def _env(rc: robot.RobotConfig = DEFAULT, weights: rewards.RewardWeights | None = None):
+def _env(rc: robot.RobotConfig = DEFAULT, weights: rewards.RewardWeights | None = None,
+         **fields):
+    fields.setdefault("randomization", NO_RANDOMIZATION)
     cfg = env_lib.EnvConfig(robot=rc, rewards=weights or rewards.RewardWeights(), noise=None,
-                            randomization=NO_RANDOMIZATION)
+                            **fields)
     flat = terrain.grid_from_heights(np.zeros((30, 30)), horizontal_scale=0.1)  # 3 m x 3 m
     return env_lib.LocomotionEnv(cfg, grid=flat)
 
@@ -91,7 +94,9 @@ def test_the_control_fields_reach_the_spawn_torques_and_reward(rc, monkeypatch):
     # With the stub physics the PD law is a worked example: the torques written into ctrl at
     # the last substep are tau = clip(kp (q0 + s a - q) - kd qd, +-limit) with q = q0.
     _stub_physics(monkeypatch)
-    env = _env(rc)
+    # the base height over the flat ground, z itself: "scan_mean" measures from the ground under
+    # the scan (0 here); the default, "feet", from the feet, which the stub leaves in the air
+    env = _env(rc, base_height_reference="scan_mean")
     state = jax.jit(env.reset)(jax.random.key(0))
     idx = env.index
     # the spawn: trunk start_height above the (zero) ground, joints at the default angles
@@ -136,3 +141,91 @@ def test_every_reward_term_is_weighted_by_the_config(monkeypatch):
         np.testing.assert_allclose(t2[name], 2 * t1[name], rtol=1e-5, atol=1e-9, err_msg=name)
     np.testing.assert_allclose(s2.reward, 2 * s1.reward, rtol=1e-5)
     assert abs(float(s1.reward)) > 1e-6
+
+
+def test_build_model_and_the_env_default_to_the_same_terrain_collision():
+    # build_model once defaulted to "feet+legs" while EnvConfig defaulted to "feet".
+    def colliding(m):
+        return [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
+
+    default = robot.build_model()
+    assert colliding(default) == colliding(_env().mj_model)
+    assert colliding(default) == colliding(
+        robot.build_model(terrain_collision=env_lib.EnvConfig().terrain_collision))
+    # and the choice shows: the legs add geoms
+    assert len(colliding(robot.build_model(terrain_collision="feet+legs"))) > len(
+        colliding(default))
+
+
+def test_actions_are_clipped_to_the_configs_action_clip(monkeypatch):
+    # The stub's PD law: tau = kp s clip(a) - kd qd = 40 * 0.25 * 0.2 - 1 * 0.1 = 1.9 (the
+    # default clip, 100, leaves the 0.5 action alone: 4.9, the test above).
+    _stub_physics(monkeypatch)
+    env = _env(action_clip=0.2)
+    nxt = jax.jit(env.step)(jax.jit(env.reset)(jax.random.key(0)), jnp.full(12, ACTION))
+    np.testing.assert_allclose(nxt.data.ctrl[env.index.actuator_ids], 1.9, rtol=1e-5)
+    np.testing.assert_allclose(nxt.action_history[0], 0.2)
+
+
+def test_the_action_history_holds_the_longest_delay(monkeypatch):
+    """A delay needs ``ceil(delay / substeps)`` older actions: a config whose delay range does
+    not fit ``action_history_len`` is refused (the lag was once clipped to 2 in silence), and one
+    that fits acts on the right old action."""
+    delayed = dataclasses.replace(NO_RANDOMIZATION, action_delay_s=(0.06, 0.06))  # 12 substeps
+    with pytest.raises(ValueError, match="action_history_len"):
+        env_lib.EnvConfig(randomization=delayed)  # 3 actions hold 2 x 4 = 8 substeps, 40 ms
+    env_lib.EnvConfig()  # the paper's 0..40 ms fits the default
+    _stub_physics(monkeypatch)
+    env = _env(randomization=delayed, action_history_len=4)
+    step = jax.jit(env.step)
+    state = jax.jit(env.reset)(jax.random.key(0))
+    assert state.action_history.shape == (4, 12) and int(state.params.delay) == 12
+    idx = env.index
+    # The last substep (s = 3) of step k applies the action of step k - (12 - 3 + 3) // 4 =
+    # k - 3: the zero history for the first three steps, then the first action (4.9 N m).
+    taus = []
+    for _ in range(4):
+        state = step(state, jnp.full(12, ACTION))
+        taus.append(np.asarray(state.data.ctrl[idx.actuator_ids]))
+    np.testing.assert_allclose(taus[:3], -QD_STUB * np.ones((3, 12)), rtol=1e-5)  # -kd qd
+    np.testing.assert_allclose(taus[3], 4.9, rtol=1e-5)
+
+
+def test_the_privileged_inputs_are_scaled_by_the_config(monkeypatch):
+    # Force pushes that start at every step (rate dt / interval >= 1) and a 1.5 kg payload.
+    _stub_physics(monkeypatch)
+    randomized = dataclasses.replace(NO_RANDOMIZATION, payload_kg=(1.5, 1.5),
+                                     push_force_n=30.0, push_interval_s=0.01)
+    env = _env(randomization=randomized, privileged_payload_scale_kg=4.0,
+               privileged_push_scale_n=10.0)
+    nxt = jax.jit(env.step)(jax.jit(env.reset)(jax.random.key(0)), jnp.zeros(12))
+    privileged = np.asarray(nxt.obs.privileged)
+    assert privileged.shape == (env_lib.NUM_PRIVILEGED,)
+    assert max(s.stop for s in env_lib.PRIVILEGED_SLICES.values()) == env_lib.NUM_PRIVILEGED
+    np.testing.assert_allclose(privileged[env_lib.PRIVILEGED_SLICES["payload"]], 1.5 / 4.0)
+    push = np.asarray(nxt.push_force)
+    assert np.abs(push).max() > 1.0  # a push is on
+    np.testing.assert_allclose(privileged[env_lib.PRIVILEGED_SLICES["push"]], push / 10.0,
+                               rtol=1e-6)
+    # the defaults: the paper's 2 kg and its push range, one constant
+    assert env_lib.EnvConfig().privileged_push_scale_n == randomization.PAPER_PUSH_FORCE_N
+
+
+def test_tracking_sigma_has_one_default_and_reaches_the_tracking_rewards(monkeypatch):
+    default = rewards.RewardWeights().tracking_sigma
+    for fn in (rewards.tracking_kernel, rewards.lin_vel_tracking, rewards.ang_vel_tracking):
+        assert inspect.signature(fn).parameters["sigma"].default == default, fn.__name__
+    # exp(-e / 0.25) = exp(-e / 0.5) ** 2: halving sigma squares both tracking terms
+    _stub_physics(monkeypatch)
+    weights = rewards.RewardWeights()
+    env_a, env_b = _env(weights=weights), _env(weights=dataclasses.replace(weights,
+                                                                          tracking_sigma=0.25))
+    state = jax.jit(env_a.reset)(jax.random.key(0))
+    ta = jax.jit(env_a.step)(state, jnp.full(12, ACTION)).metrics.reward_terms
+    tb = jax.jit(env_b.step)(state, jnp.full(12, ACTION)).metrics.reward_terms
+    dt = env_a.config.dt
+    for name in ("lin_vel_tracking", "ang_vel_tracking"):
+        w = getattr(weights, name) * dt
+        a, b = float(getattr(ta, name)) / w, float(getattr(tb, name)) / w
+        assert a < 0.999, name  # the stub's velocities leave a tracking error to square
+        np.testing.assert_allclose(b, a ** 2, rtol=1e-5, err_msg=name)

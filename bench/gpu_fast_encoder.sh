@@ -8,15 +8,15 @@
 # 4. the peer's brax PPO (bench/peer_ppo.py) for the throughput ratio.
 source bench/gpu_setup.sh
 T="--preset paper --set log_every=5 --no-progress --set env.terrain.max_init_level=0"
-timeout "${PROFILE_S:-115}" python3 bench/profile_update.py --repeats 2 --variants flax_f32 \
+timeout "${PROFILE_S:-95}" python3 bench/profile_update.py --repeats 2 --variants flax_f32 \
   folded_f32 folded_bf16 attention_flax_f32 attention_folded_f32 --out "$OUT/profile.json" \
   2>&1 | tee "$OUT/profile.log"
-timeout "${TRAIN_S:-200}" python3 examples/train.py $T --iterations 100000 --run-dir runs/paper \
-  --set checkpoint_every=100 --time-limit $(( ${TRAIN_S:-200} - 12 )) 2>&1 | tee "$OUT/train_paper.log"
+timeout "${TRAIN_S:-245}" python3 examples/train.py $T --iterations 100000 --run-dir runs/paper \
+  --set checkpoint_every=100 --time-limit $(( ${TRAIN_S:-245} - 12 )) 2>&1 | tee "$OUT/train_paper.log"
 python3 examples/export_policy.py runs/paper policies/paper 2>&1 | tee "$OUT/export.log"
 tar czf "$OUT/paper.tgz" policies/paper
-timeout "${EVAL_S:-70}" python3 examples/evaluate.py --run policies/paper --name ours \
+timeout "${EVAL_S:-55}" python3 examples/evaluate.py --run policies/paper --name ours \
   --terrains training --num-robots "${EVAL_N:-100}" --no-sweep --out "$OUT/eval" \
   2>&1 | tee "$OUT/eval.log"
-timeout "${PEER_S:-150}" python3 bench/peer_ppo.py Go1JoystickRoughTerrain 8192 655360 \
+timeout "${PEER_S:-135}" python3 bench/peer_ppo.py Go1JoystickRoughTerrain 8192 655360 \
   2>&1 | tee "$OUT/peer.log"

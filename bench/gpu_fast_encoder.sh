@@ -9,7 +9,7 @@
 source bench/gpu_setup.sh
 T="--preset paper --set log_every=5 --no-progress --set env.terrain.max_init_level=0"
 timeout "${PROFILE_S:-95}" python3 bench/profile_update.py --repeats 2 --variants flax_f32 \
-  folded_f32 folded_bf16 attention_flax_f32 attention_folded_f32 --out "$OUT/profile.json" \
+  folded_f32 attention_flax_f32 attention_folded_f32 folded_bf16 --out "$OUT/profile.json" \
   2>&1 | tee "$OUT/profile.log"
 timeout "${TRAIN_S:-245}" python3 examples/train.py $T --iterations 100000 --run-dir runs/paper \
   --set checkpoint_every=100 --time-limit $(( ${TRAIN_S:-245} - 12 )) 2>&1 | tee "$OUT/train_paper.log"

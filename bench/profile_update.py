@@ -255,16 +255,23 @@ def main(argv=None) -> int:
               "num_envs": args.num_envs, "steps": args.steps, "minibatch": n_mb}
     print(f"# update profile, {result['date']}, {result['device']}, jax {jax.__version__}, "
           f"{args.num_envs} x {args.steps}, minibatch {n_mb}")
+    def save():  # after every part, so a run stopped by a time limit keeps what it measured
+        if args.out:
+            with open(args.out, "w") as f:
+                json.dump(result, f, indent=1)
+
     if not args.skip_components:
         print("components (forward + backward at one minibatch):")
         result["components"] = components(n_mb, args.repeats)
+        save()
     print("whole updates:")
-    result["updates"], result["traces"] = whole_updates(
-        args.variants, args.num_envs, args.steps, args.repeats, args.trace, args.trace_dir,
-        args.top)
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=1)
+    result["updates"], result["traces"] = [], []
+    for name in args.variants:
+        rows, traces = whole_updates([name], args.num_envs, args.steps, args.repeats,
+                                     args.trace, args.trace_dir, args.top)
+        result["updates"] += rows
+        result["traces"] += traces
+        save()
     return 0
 
 

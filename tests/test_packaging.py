@@ -53,6 +53,10 @@ DISTRIBUTION = {
 DEPLOY_FILES = ("export.py", "play.py", "test_deploy.py")
 
 
+# the suite's own modules (a test may import a sibling's helpers, e.g. its toy environment)
+_LOCAL_TEST_MODULES = {p.stem for p in (ROOT / "tests").glob("*.py")}
+
+
 def _name(requirement: str) -> str:
     return re.match(r"[A-Za-z0-9_.-]+", requirement).group(0).lower()
 
@@ -97,7 +101,8 @@ def _needed(path: pathlib.Path, module_level: bool = False) -> set[str]:
             continue
         for name in names:
             top = name.split(".")[0]
-            if top in sys.stdlib_module_names or top in ("jaxloco", "__future__"):
+            if top in sys.stdlib_module_names or top in ("jaxloco", "__future__") \
+                    or top in _LOCAL_TEST_MODULES:
                 continue
             if name in DISTRIBUTION:
                 out.add(DISTRIBUTION[name])

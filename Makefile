@@ -15,7 +15,7 @@ install: $(BIN)/python
 # Lint, then the whole test suite (notebooks included), CPU only.
 test: install
 	$(BIN)/ruff check jaxloco tests examples bench
-	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q
+	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q -n 2
 
 # The main job: a small training run that works on a CPU by default.
 train: install

@@ -15,8 +15,8 @@ timeout "${TRAIN_S:-245}" python3 examples/train.py $T --iterations 100000 --run
   --set checkpoint_every=100 --time-limit $(( ${TRAIN_S:-245} - 12 )) 2>&1 | tee "$OUT/train_paper.log"
 python3 examples/export_policy.py runs/paper policies/paper 2>&1 | tee "$OUT/export.log"
 tar czf "$OUT/paper.tgz" policies/paper
-timeout "${EVAL_S:-55}" python3 examples/evaluate.py --run policies/paper --name ours \
+[ "${EVAL_S:-55}" -gt 0 ] && timeout "${EVAL_S:-55}" python3 examples/evaluate.py --run policies/paper --name ours \
   --terrains training --num-robots "${EVAL_N:-100}" --no-sweep --out "$OUT/eval" \
   2>&1 | tee "$OUT/eval.log"
-timeout "${PEER_S:-135}" python3 bench/peer_ppo.py Go1JoystickRoughTerrain 8192 655360 \
+[ "${PEER_S:-135}" -gt 0 ] && timeout "${PEER_S:-135}" python3 bench/peer_ppo.py Go1JoystickRoughTerrain 8192 655360 \
   2>&1 | tee "$OUT/peer.log"

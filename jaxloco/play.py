@@ -19,7 +19,7 @@ One control step, as ``jaxloco.env`` does it in MJX:
    environment's base contact), a hip or thigh closer to the terrain than its radius, or a tilt
    beyond ``max_tilt``.
 
-Differences from the MJX environment (``docs/results/sim2sim.md``): the contacts are C MuJoCo's
+Differences from the MJX environment (RESULTS.md, "Sim-to-sim"): the contacts are C MuJoCo's
 (on a heightfield one contact per overlapped cell, each with that cell's normal; MJX keeps at most
 four per geom pair, with upward normals), and the scan reads MuJoCo's triangulated surface where
 the environment interpolates its height array bilinearly (the same on flat ground and on flat

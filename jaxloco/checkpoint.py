@@ -213,15 +213,25 @@ def _why(e: BaseException) -> str:
     return f"{type(e).__name__}: {text}" if text else type(e).__name__
 
 
+def _is_failed_read_report(unraisable) -> bool:
+    """A late report left by the reads of a checkpoint already found unreadable (and reported)."""
+    value = unraisable.exc_value
+    if isinstance(value, RuntimeError) and str(value) == "Event loop is closed":
+        return True
+    # the other reads' coroutines of the same restore, garbage-collected after it failed
+    return ("Encountered error while reading array index" in str(value)
+            or "_read_array_index" in repr(unraisable.object))
+
+
 def _drop_closed_loop_unraisables() -> None:
-    """Wrap ``sys.unraisablehook`` (once) to drop the late "Event loop is closed" reports."""
+    """Wrap ``sys.unraisablehook`` (once, after a failed read) to drop that read's late reports:
+    "Event loop is closed", and the array-index read errors of its other coroutines."""
     previous = sys.unraisablehook
     if getattr(previous, "_drops_closed_loop", False):
         return
 
     def hook(unraisable):
-        value = unraisable.exc_value
-        if isinstance(value, RuntimeError) and str(value) == "Event loop is closed":
+        if _is_failed_read_report(unraisable):
             return
         previous(unraisable)
 

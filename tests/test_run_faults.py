@@ -10,12 +10,14 @@ subprocess check of the real exit path.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import importlib.util
 import json
 import os
 import shutil
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import jax
@@ -231,14 +233,28 @@ def test_resume_skips_a_truncated_newest_checkpoint(run, capsys):
     _truncate_data(run, 4)
     result = training.train(toy_config(iterations=5, checkpoint_every=2), run, resume=True,
                             progress=False, env=ToyEnv())
+    gc.collect()  # the failed read's other coroutines report (or not) when collected
     out = capsys.readouterr()
     assert "Event loop is closed" not in out.err
+    assert "Exception ignored" not in out.err and "reading array index" not in out.err
     skipped = [ln for ln in out.out.splitlines() if ln.startswith("skipped checkpoint 4")]
     assert len(skipped) == 1 and "cannot be read" in skipped[0], out.out
     assert result.iterations == 5 and len(result.history) == 3  # resumed from 2
     assert _metric_iterations(run) == [0, 1, 2, 3, 4]
     assert (run / "checkpoints_skipped" / "4").is_dir()  # kept, out of the way
     assert checkpoint.checkpoint_steps(run) == [2, 4, 5]  # 4 written again
+
+
+def test_a_failed_reads_late_reports_are_dropped_and_others_kept():
+    # the unraisable reports a truncated checkpoint's other reads leave behind (review: 300-2000
+    # lines of them on resume) are dropped; any other unraisable still reaches the old hook
+    report = lambda exc, obj: types.SimpleNamespace(exc_value=exc, object=obj)
+    late = [report(RuntimeError("Event loop is closed"), None),
+            report(Exception("Encountered error while reading array index (0,): ..."), None),
+            report(ValueError("x"), "<coroutine object _read_array_index_and_device_put>")]
+    for r in late:
+        assert checkpoint._is_failed_read_report(r)
+    assert not checkpoint._is_failed_read_report(report(RuntimeError("real"), "<object f>"))
 
 
 def test_evaluation_loading_skips_a_damaged_checkpoint_unless_asked_for_it(run, capsys):

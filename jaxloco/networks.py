@@ -14,8 +14,10 @@ the encoders of the paper's comparison, selected by ``NetworkConfig.encoder``:
   3. tokens: per cell ``[xyz (3, m, raw), CNN features (d - 7), foot map (4)]`` = ``d`` = 64; 187
      tokens.
   4. query ``z_prop = Linear(proprio 48 -> d)`` (no activation, as the paper writes it).
-  5. ``z = MHA(Q = z_prop, K = V = tokens)`` with 16 heads (AME's count, head width 4), flax's
-     ``MultiHeadDotProductAttention`` (Q/K/V projections d -> d and an output projection d -> d).
+  5. ``z = MHA(Q = z_prop, K = V = tokens)`` with 16 heads (AME's count, head width 4), with
+     the parameters of flax's ``MultiHeadDotProductAttention`` (Q/K/V projections d -> d and an
+     output projection d -> d), computed in the folded single-query form by default
+     (``NetworkConfig.attention_impl``: the same function, 8x fewer multiply-adds).
   6. the policy MLP reads ``[proprio (48), z (64)]`` = 112 and outputs the 12 action means.
 
 ``"attention"`` (AME, He et al. 2025, the paper's "Attention" baseline)

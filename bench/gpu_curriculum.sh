@@ -1,13 +1,25 @@
 #!/usr/bin/env bash
 # One device command: the paper preset (footmap-attention encoder, six-terrain curriculum) for one
 # wall-clock-limited run, then an export of its policy. Extra `--set` overrides come from $SETS.
+# $FROM (a committed policy directory, e.g. policies/paper-footmap-attention) continues that run
+# (`--resume`: parameters, optimiser, normaliser, iteration count; fresh robots) instead of
+# starting a new one; $ENCODER (e.g. mlp) trains another encoder on the same preset.
 # Run from the repo root on the GPU machine with the wheels in .whl/. Logs and the policy go to $OUT.
 source bench/gpu_setup.sh
 PAPER_S=${PAPER_S:-540}
+RUN=${RUN:-paper}
 args=()
 for s in $SETS; do args+=(--set "$s"); done
-python3 examples/train.py --preset paper --run-dir runs/paper --iterations 100000 \
+[ -n "$ENCODER" ] && args+=(--set "network.encoder=$ENCODER")
+mkdir -p runs
+if [ -n "$FROM" ]; then
+  rm -rf "runs/$RUN" && cp -r "$FROM" "runs/$RUN"
+  start=(--resume)
+else
+  start=(--preset paper --iterations 100000)
+fi
+timeout $(( PAPER_S + 40 )) python3 examples/train.py "${start[@]}" --run-dir "runs/$RUN" \
   --set checkpoint_every=50 --set log_every=5 "${args[@]}" --no-progress --time-limit "$PAPER_S" \
-  2>&1 | tee "$OUT/train_paper.log"
-python3 examples/export_policy.py runs/paper policies/paper 2>&1 | tee "$OUT/export.log"
-tar czf "$OUT/paper.tgz" policies/paper
+  2>&1 | tee "$OUT/train_$RUN.log"
+python3 examples/export_policy.py "runs/$RUN" "policies/$RUN" 2>&1 | tee "$OUT/export_$RUN.log"
+tar czf "$OUT/$RUN.tgz" "policies/$RUN"

@@ -111,6 +111,11 @@ class EvalConfig:
       action_delay_s: s, the evaluated robot's action delay (rounded to whole physics substeps);
         every other randomization row is off. 0 (default): the simulator's robot, which acts on
         an action at once; the paper's training range is [0, 40] ms.
+      random_heading: spawn headings uniform in ``[-pi, pi]`` instead of facing +x; the command
+        stays ``velocity`` m/s along world +x (the tile column's walking direction: at an angle
+        ``-yaw`` in the robot's frame, a sideways or backwards walk for many robots) with no yaw
+        rate. Not the paper's protocol (which walks ahead): a
+        test of the global velocity commands the policy was trained to track.
     """
 
     terrains: tuple[str, ...] = terrain_lib.TRAINING_TYPES + terrain_lib.OOD_TYPES
@@ -128,6 +133,7 @@ class EvalConfig:
     terrain: terrain_lib.TerrainConfig = terrain_lib.EVALUATION
     observation_noise: bool = False
     action_delay_s: float = 0.0
+    random_heading: bool = False
 
     def __post_init__(self) -> None:
         unknown = [t for t in self.terrains + ((self.sweep_terrain,) if self.sweep_terrain else ())
@@ -489,7 +495,14 @@ def _accumulate_outcome(acc: RobotOutcome, t, state, action, active):
 def _protocol_rollout(env, params, keys, column, velocity, *, apply, num_steps) -> RobotOutcome:
     """:func:`make_rollout`'s rollout; ``env`` is an argument (a pytree), not a closure."""
     state = jax.vmap(env.reset_at)(keys, column, jnp.zeros_like(column))
-    state = set_commands(env, state, velocity)
+    # along world +x (the column's walking direction) whatever the spawn heading: straight
+    # ahead for the protocol's robots (yaw 0), at a random angle with ``random_heading``;
+    # the spawn yaw is read only when headings vary (toy test envs have no MuJoCo state)
+    if getattr(env.config, "spawn_yaw_range", 0.0):
+        yaw0 = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
+        state = set_commands(env, state, velocity, -yaw0, yaw0)
+    else:
+        state = set_commands(env, state, velocity)
     n = column.shape[0]
     f0, b0 = jnp.zeros(n, jnp.float32), jnp.zeros(n, bool)
     acc0 = RobotOutcome(b0, b0, f0, f0, f0, jnp.zeros(n, jnp.int32))
@@ -668,7 +681,7 @@ def evaluate_policy(policy: Policy | Callable[[Any], Policy], base: EnvConfig, c
     Returns:
       Rows of :data:`CSV_COLUMNS` (see :func:`summarize`).
     """
-    env, task = _eval_env(base, cfg)
+    env, task = _eval_env(base, cfg, cfg.random_heading)
     policy = _resolve(policy, env)
     rollout = make_rollout(env, policy.apply, env.config.max_episode_steps)
     outcome = run_robots(rollout, policy.params, task, cfg.batch_size, cfg.seed, progress)

@@ -255,3 +255,23 @@ def test_markdown_tables_have_the_papers_columns():
 def test_plot_writes_a_png(tmp_path):
     ev.plot_results(_rows(), tmp_path / "success.png")
     assert (tmp_path / "success.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_random_heading_robots_face_anywhere_and_are_commanded_along_world_x():
+    """``EvalConfig.random_heading``: spawn headings spread over the circle; the protocol's
+    command (as its rollout sets it) is still 1 m/s along world +x, with no yaw rate."""
+    import dataclasses
+
+    from jaxloco import frames
+
+    cfg = dataclasses.replace(SMALL, random_heading=True, num_robots=16)
+    env, _ = ev._eval_env(EnvConfig(), cfg, cfg.random_heading)
+    assert env.config.spawn_yaw_range == pytest.approx(np.pi)
+    n = 16
+    zeros = jnp.zeros(n, jnp.int32)
+    state = jax.vmap(env.reset_at)(jax.random.split(jax.random.PRNGKey(0), n), zeros, zeros)
+    yaw = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
+    assert np.ptp(np.asarray(yaw)) > 3.0
+    state = ev.set_commands(env, state, jnp.ones(n), -yaw, yaw)
+    np.testing.assert_allclose(state.W_command[:, :2], np.tile([1.0, 0.0], (n, 1)), atol=1e-6)
+    np.testing.assert_array_equal(state.W_command[:, 2], 0.0)  # no yaw rate

@@ -3,9 +3,10 @@
 # wall-clock-limited run, then an export of its policy. Extra `--set` overrides come from $SETS.
 # $FROM (a committed policy directory, e.g. policies/paper-footmap-attention) continues that run
 # (`--resume`: parameters, optimiser, normaliser, iteration count; fresh robots) instead of
-# starting a new one; $ENCODER (e.g. mlp) trains another encoder on the same preset.
+# starting a new one; $ENCODER (e.g. mlp) trains another encoder on the same preset, $ITERATIONS
+# caps a new run's iterations (default: the time limit alone stops it).
 # Run from the repo root on the GPU machine with the wheels in .whl/. Logs and the policy go to $OUT.
-source bench/gpu_setup.sh
+[ -z "$JAXLOCO_SETUP" ] && source bench/gpu_setup.sh
 PAPER_S=${PAPER_S:-540}
 RUN=${RUN:-paper}
 args=()
@@ -16,7 +17,7 @@ if [ -n "$FROM" ]; then
   rm -rf "runs/$RUN" && cp -r "$FROM" "runs/$RUN"
   start=(--resume)
 else
-  start=(--preset paper --iterations 100000)
+  start=(--preset paper --iterations "${ITERATIONS:-100000}")
 fi
 timeout $(( PAPER_S + 40 )) python3 examples/train.py "${start[@]}" --run-dir "runs/$RUN" \
   --set checkpoint_every=50 --set log_every=5 "${args[@]}" --no-progress --time-limit "$PAPER_S" \

@@ -103,7 +103,7 @@ def eval_config(args) -> ev.EvalConfig:
 def write_outputs(rows, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     ev.write_csv(rows, out / "results.csv")
-    md = ev.markdown_tables(rows)
+    md = ev.markdown_tables(rows, paper_reference=True)
     (out / "results.md").write_text(md)
     ev.plot_results(rows, out / "success.png")
     print(md)

@@ -821,7 +821,18 @@ def _table(header: list[str], body: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def markdown_tables(rows: Sequence[dict]) -> str:
+PAPER_OVERALL: dict[str, tuple[float, float, float, float]] = {
+    "MLP": (58.7, 62.1, 0.268, 69.3),
+    "CNN": (69.8, 70.8, 0.249, 60.2),
+    "Transformer": (56.8, 57.0, 0.229, 78.7),
+    "Attention": (64.2, 68.7, 0.243, 60.2),
+    "Ours": (77.0, 78.5, 0.169, 58.5),
+}
+"""The paper's Table "overall performance" (Isaac Gym, all 15 terrains x levels 0-9, 1000
+robots each): success %, survival %, tracking error m/s, power W per method."""
+
+
+def markdown_tables(rows: Sequence[dict], paper_reference: bool = False) -> str:
     """The paper's tables as Markdown: overall performance, success per terrain, stones by
     level, stones by velocity (rows = methods).
 
@@ -830,6 +841,8 @@ def markdown_tables(rows: Sequence[dict]) -> str:
 
     Args:
       rows: result rows (:data:`CSV_COLUMNS`), any number of methods.
+      paper_reference: add the paper's own figures (:data:`PAPER_OVERALL`, rows "paper: ...")
+        under the overall table, for comparison (they are over all 15 terrains).
 
     Returns:
       The Markdown text (success and survival in %, tracking error m/s, power W); sections
@@ -844,6 +857,9 @@ def markdown_tables(rows: Sequence[dict]) -> str:
         mr = [r for r in terr if r["method"] == m]
         body.append([m, f"{100 * _mean(mr, 'success'):.1f}", f"{100 * _mean(mr, 'survival'):.1f}",
                      f"{_mean(mr, 'tracking_error'):.3f}", f"{_mean(mr, 'power'):.1f}"])
+    if paper_reference:
+        body += [[f"paper: {m}", f"{a:.1f}", f"{b:.1f}", f"{c:.3f}", f"{d:.1f}"]
+                 for m, (a, b, c, d) in PAPER_OVERALL.items()]
     out.append(_table(["Method", "Success rate [%] ↑", "Survival rate [%] ↑",
                        "Tracking error [m/s] ↓", "Power [W] ↓"], body))
     terrains = list(dict.fromkeys(r["terrain"] for r in terr))

@@ -250,6 +250,15 @@ def test_markdown_tables_have_the_papers_columns():
     assert "| Ours | 80.0 | 90.0 | 0.200 | 60.0 |" in md
     assert "pallets*" in md  # out-of-domain marked
     assert "Stones: success rate by level" in md and "0.5 m/s" in md
+    assert "paper:" not in md
+
+
+def test_the_papers_figures_sit_beside_ours_when_asked():
+    md = ev.markdown_tables(_rows(), paper_reference=True)
+    overall = md.split("## Success rate per terrain")[0]
+    assert "| Ours | 80.0 | 90.0 | 0.200 | 60.0 |" in overall
+    assert "| paper: Ours | 77.0 | 78.5 | 0.169 | 58.5 |" in overall
+    assert "| paper: MLP | 58.7 | 62.1 | 0.268 | 69.3 |" in overall
 
 
 def test_plot_writes_a_png(tmp_path):

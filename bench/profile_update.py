@@ -4,19 +4,35 @@ Three parts, all at the paper's batch (4096 x 24 = 98,304 samples, 5 epochs x 4 
 24,576) unless ``--num-envs`` says otherwise:
 
 1. **Components** at one minibatch (forward + backward of each piece alone, median of
-   ``--repeats``): the per-cell CNN with the 57-channel layer as it was (``lax.conv``, 57 output
-   channels) and padded to 64 channels (the ``"xla"`` form now), in float32 and bfloat16; the
-   single-query attention as flax's MHA and in the folded form; the two MLPs; one Adam step; the
-   epoch's minibatch gather.
+   ``--repeats``; each row independent: one that fails prints and records its error):
+
+   - the per-cell CNN (conv_0 1 -> 16, ELU, conv_1 16 -> 57, 5x5 SAME) with the 57-channel
+     layer as it was (``lax.conv``, 57 output channels) and padded to 64 channels (the
+     ``"xla"`` form now), in float32 and bfloat16;
+   - the 64-padded float32 CNN at ``precision=`` DEFAULT, HIGH (TF32 on NVIDIA) and HIGHEST
+     (full float32): does XLA's default already use TF32 for cuDNN's convolutions?
+   - the same in the NCHW / OIHW layout (the input given NCHW, the output left NCHW);
+   - actor + critic: their two CNNs (same input) as two separate CNNs in one jitted function,
+     and fused into one (conv_0 1 -> 32, conv_1 a grouped convolution, 2 groups of 16 -> 64),
+     float32 and bfloat16;
+   - the im2col form (``_Conv(impl="im2col")``: patches, then one matrix product), float32 and
+     bfloat16;
+   - the single-query attention as flax's MHA and in the folded form; the policy MLP; one Adam
+     step; the epoch's minibatch gather.
 2. **Whole updates** (``ppo.update``, jitted) for the variants named in ``--variants``
-   (``NetworkConfig`` overrides), median of ``--repeats`` after a warm-up, with compile time.
+   (``NetworkConfig`` overrides, :data:`VARIANTS`), median of ``--repeats`` after a warm-up,
+   with compile time. ``--time-budget S`` starts no further variant once ``S`` seconds have
+   passed since the start (the skipped ones are printed and listed in the JSON).
 3. **A profiler trace** of two updates of ``--trace`` variants (``jax.profiler``, perfetto
    JSON): the device kernels summed by name, the top ones printed with their share, grouped into
    convolution / matrix products / reductions+elementwise fusions / copies and gathers.
 
+The JSON (``--out``) is written after the components and after every variant, so a run stopped
+by a time limit keeps what it measured.
+
 Usage (the GPU machine)::
 
-    python3 bench/profile_update.py --out $OUT/profile.json
+    python3 bench/profile_update.py --out $OUT/profile.json --time-budget 420
     python3 bench/profile_update.py --num-envs 256 --repeats 2       # CPU smoke run
 """
 
@@ -50,6 +66,9 @@ VARIANTS = {
     # the folded single-query attention, float32 (the default)
     "folded_f32": dict(attention_impl="folded"),
     "folded_bf16": dict(attention_impl="folded", compute_dtype="bfloat16"),
+    # the folded encoder with its convolutions and attention products at TF32 / full float32
+    "folded_tf32": dict(attention_impl="folded", matmul_precision="tensorfloat32"),
+    "folded_highest": dict(attention_impl="folded", matmul_precision="float32"),
     "flax_bf16": dict(attention_impl="flax", compute_dtype="bfloat16"),
     # the AME baseline (no foot map), as it was and as it is now
     "attention_flax_f32": dict(encoder="attention", attention_impl="flax"),
@@ -81,77 +100,176 @@ def _obs(key, n: int) -> Observation:
     )
 
 
+_NHWC = ("NHWC", "HWIO", "NHWC")
+_NCHW = ("NCHW", "OIHW", "NCHW")
+_PRECISION_ROWS = (("DEFAULT", jax.lax.Precision.DEFAULT), ("HIGH (TF32)", jax.lax.Precision.HIGH),
+                   ("HIGHEST (full float32)", jax.lax.Precision.HIGHEST))
+
+
+def _conv(a, k, dtype, precision=None, dims=_NHWC, groups: int = 1):
+    """One 5x5 SAME ``lax.conv`` of ``a`` with kernel ``k``, both cast to ``dtype``."""
+    return jax.lax.conv_general_dilated(
+        a.astype(dtype), k.astype(dtype), (1, 1), "SAME", dimension_numbers=dims,
+        feature_group_count=groups, precision=precision)
+
+
+def _sq(y) -> jnp.ndarray:
+    """The scalar the component benchmarks differentiate: sum of squares in float32."""
+    return jnp.sum(jnp.square(y.astype(jnp.float32)))
+
+
+def _cnn(dtype, precision=None, dims=_NHWC, groups: int = 1):
+    """``loss((w0, w1), x)`` of conv_0 -> ELU -> conv_1 (``groups``: conv_1's feature groups)."""
+
+    def loss(p, x):
+        return _sq(_conv(jax.nn.elu(_conv(x, p[0], dtype, precision, dims)), p[1], dtype,
+                         precision, dims, groups))
+
+    return loss
+
+
+def _cnn_rows(key, n: int) -> list[tuple[str, object]]:
+    """``(name, build)`` of every CNN row; ``build() -> (loss, params, inputs)``.
+
+    Shapes: ``x (n, 17, 11, 1)``; conv_0 1 -> 16 channels, conv_1 16 -> ``cout`` (57 as the
+    paper's layer, 64 as the ``"xla"`` form pads it); kernels HWIO unless the row says OIHW.
+    """
+    x = jax.random.normal(key, (n, *SCAN_SHAPE, 1))
+    w = lambda *shape: 0.05 * jax.random.normal(key, shape)
+    f32, bf16 = jnp.float32, jnp.bfloat16
+    rows: list[tuple[str, object]] = []
+    for cout, dtype in ((57, f32), (64, f32), (57, bf16), (64, bf16)):  # the rows as they were
+        rows.append((f"cnn 1->16->{cout} lax.conv {jnp.dtype(dtype).name}",
+                     lambda cout=cout, dtype=dtype: (_cnn(dtype), (w(5, 5, 1, 16),
+                                                                  w(5, 5, 16, cout)), (x,))))
+    for label, prec in _PRECISION_ROWS:
+        rows.append((f"cnn 1->16->64 lax.conv float32 precision={label}",
+                     lambda prec=prec: (_cnn(f32, prec), (w(5, 5, 1, 16), w(5, 5, 16, 64)),
+                                        (x,))))
+    rows.append(("cnn 1->16->64 lax.conv float32 NCHW/OIHW (input given NCHW, output NCHW)",
+                 lambda: (_cnn(f32, dims=_NCHW), (w(16, 1, 5, 5), w(64, 16, 5, 5)),
+                          (jnp.transpose(x, (0, 3, 1, 2)),))))
+    for dtype in (f32, bf16):
+        name = jnp.dtype(dtype).name
+
+        def separate(p, x, dtype=dtype):
+            return _cnn(dtype)(p[:2], x) + _cnn(dtype)(p[2:], x)
+
+        rows.append((f"actor+critic separate: 2 x cnn 1->16->64 lax.conv {name}",
+                     lambda separate=separate: (separate, (w(5, 5, 1, 16), w(5, 5, 16, 64),
+                                                           w(5, 5, 1, 16), w(5, 5, 16, 64)),
+                                                (x,))))
+        rows.append((f"actor+critic fused: cnn 1->32 -> grouped(2) 32->2x64 lax.conv {name}",
+                     lambda dtype=dtype: (_cnn(dtype, groups=2),
+                                          (w(5, 5, 1, 32), w(5, 5, 16, 128)), (x,))))
+    for dtype in (f32, bf16):
+        rows.append((f"cnn 1->16->57 im2col (_Conv: patches + one matmul) "
+                     f"{jnp.dtype(dtype).name}", lambda dtype=dtype: _im2col_cnn(key, x, dtype)))
+    return rows
+
+
+def _im2col_cnn(key, x, dtype):
+    """``(loss, params, (x,))`` of the encoder's two ``_Conv`` layers in their im2col form."""
+    c0 = networks._Conv(16, (5, 5), impl="im2col", dtype=dtype)
+    c1 = networks._Conv(57, (5, 5), impl="im2col", dtype=dtype)
+    params = (c0.init(key, x[:1]), c1.init(key, jnp.zeros((1, *SCAN_SHAPE, 16))))
+
+    def loss(p, x):
+        return _sq(c1.apply(p[1], jax.nn.elu(c0.apply(p[0], x))))
+
+    return loss, params, (x,)
+
+
+def _error_text(e: BaseException) -> str:
+    """``"Type: message"`` on one line, at most 400 characters."""
+    return f"{type(e).__name__}: {' '.join(str(e).split())}"[:400]
+
+
 def components(n: int, repeats: int) -> list[dict]:
-    """Forward + backward of each piece of the footmap-attention actor-critic alone."""
+    """Forward + backward of each piece of the footmap-attention actor-critic alone.
+
+    Each row is independent: one that fails (an unsupported precision, memory) prints an error
+    line, is recorded with its ``"error"`` and the next one runs.
+    """
     key = jax.random.key(0)
     rows = []
 
-    def grad_time(name, loss, params, *inputs):
-        g = jax.jit(jax.grad(loss))
-        first, med = _time(g, params, *inputs, repeats=repeats)
+    def timed(name, make):
+        """One row: ``make() -> (fn, args)``, ``jax.jit(fn)(*args)`` timed."""
+        try:
+            fn, args = make()
+            first, med = _time(jax.jit(fn), *args, repeats=repeats)
+        except Exception as e:  # one row's failure must not end the run
+            rows.append({"component": name, "error": _error_text(e)})
+            print(f"  {name:72s}     ERROR {_error_text(e)}", flush=True)
+            return
         rows.append({"component": name, "fwd_bwd_ms": 1e3 * med, "first_s": first})
-        print(f"  {name:46s} {1e3 * med:9.2f} ms", flush=True)
+        print(f"  {name:72s} {1e3 * med:9.2f} ms", flush=True)
 
-    x = jax.random.normal(key, (n, *SCAN_SHAPE, 1))
-    w0 = 0.2 * jax.random.normal(key, (5, 5, 1, 16))
-    for cout, dtype in ((57, jnp.float32), (64, jnp.float32), (57, jnp.bfloat16),
-                        (64, jnp.bfloat16)):
-        w1 = 0.05 * jax.random.normal(key, (5, 5, 16, cout))
+    def row(name, build):
+        """A forward + backward row: ``build() -> (loss, params, inputs)``, d loss / d params."""
 
-        def cnn(p, x, dtype=dtype):
-            conv = lambda a, k: jax.lax.conv_general_dilated(
-                a.astype(dtype), k.astype(dtype), (1, 1), "SAME",
-                dimension_numbers=("NHWC", "HWIO", "NHWC"))
-            y = conv(jax.nn.elu(conv(x, p[0])), p[1])
-            return jnp.sum(jnp.square(y.astype(jnp.float32)))
+        def make():
+            loss, params, inputs = build()
+            return jax.grad(loss), (params, *inputs)
 
-        grad_time(f"cnn 1->16->{cout} lax.conv {jnp.dtype(dtype).name}", cnn, (w0, w1), x)
+        timed(name, make)
+
+    for name, build in _cnn_rows(key, n):
+        row(name, build)
+    ms = {r["component"]: r.get("fwd_bwd_ms") for r in rows}
+    for dtype in ("float32", "bfloat16"):
+        sep = ms.get(f"actor+critic separate: 2 x cnn 1->16->64 lax.conv {dtype}")
+        fused = ms.get(f"actor+critic fused: cnn 1->32 -> grouped(2) 32->2x64 lax.conv {dtype}")
+        single = ms.get(f"cnn 1->16->64 lax.conv {dtype}")
+        if sep and fused and single:
+            print(f"  actor+critic {dtype}: fused {fused:.2f} ms, separate {sep:.2f} ms, "
+                  f"2 x single {2 * single:.2f} ms (fused / separate {fused / sep:.2f})")
 
     cfg = networks.NetworkConfig()
     tokens = jax.random.normal(key, (n, 187, cfg.d_model))
     query = jax.random.normal(key, (n, cfg.d_model))
     import flax.linen as nn
 
-    for impl, dtype in (("flax", None), ("folded", None), ("folded", jnp.bfloat16)):
+    def attention(impl, dtype):
         if impl == "flax":
             mod = nn.MultiHeadDotProductAttention(num_heads=cfg.num_heads, qkv_features=64,
                                                   out_features=64)
             params = mod.init(key, query[:1, None], tokens[:1], tokens[:1])
-            loss = lambda p, q, t, mod=mod: jnp.sum(jnp.square(mod.apply(p, q[:, None], t, t)))
+            loss = lambda p, q, t: jnp.sum(jnp.square(mod.apply(p, q[:, None], t, t)))
         else:
             mod = networks._SingleQueryAttention(cfg.num_heads, dtype=dtype)
             params = mod.init(key, query[:1], tokens[:1])
-            loss = lambda p, q, t, mod=mod: jnp.sum(jnp.square(
-                mod.apply(p, q, t).astype(jnp.float32)))
-        name = f"attention {impl} {'bfloat16' if dtype else 'float32'}"
-        grad_time(name, loss, params, query, tokens)
+            loss = lambda p, q, t: jnp.sum(jnp.square(mod.apply(p, q, t).astype(jnp.float32)))
+        return loss, params, (query, tokens)
+
+    for impl, dtype in (("flax", None), ("folded", None), ("folded", jnp.bfloat16)):
+        row(f"attention {impl} {'bfloat16' if dtype else 'float32'}",
+            lambda impl=impl, dtype=dtype: attention(impl, dtype))
 
     mlp = networks._MLP((512, 256, 128), 12, "elu")
     xin = jax.random.normal(key, (n, 112))
-    mp = mlp.init(key, xin[:1])
-    grad_time("policy MLP 112-512-256-128-12", lambda p, x: jnp.sum(mlp.apply(p, x) ** 2), mp, xin)
+    row("policy MLP 112-512-256-128-12",
+        lambda: (lambda p, x: jnp.sum(mlp.apply(p, x) ** 2), mlp.init(key, xin[:1]), (xin,)))
 
-    net = networks.make_actor_critic(cfg)
-    obs = _obs(key, n)
-    params = net.init(key, obs)
     tx = optax.chain(optax.clip_by_global_norm(1.0), optax.scale_by_adam())
-    opt = tx.init(params)
 
-    def adam(params, opt, grads):
-        upd, opt = tx.update(grads, opt, params)
-        return jax.tree.map(lambda p, u: p - 1e-4 * u, params, upd), opt
+    def adam_step():
+        params = networks.make_actor_critic(cfg).init(key, _obs(key, 1))
 
-    first, med = _time(jax.jit(adam), params, opt, params, repeats=repeats)
-    rows.append({"component": "Adam step (all parameters)", "fwd_bwd_ms": 1e3 * med,
-                 "first_s": first})
-    print(f"  {'Adam step (all parameters)':46s} {1e3 * med:9.2f} ms", flush=True)
-    big = _obs(key, 4 * n)
-    perm = jax.random.permutation(key, 4 * n)
-    gather = jax.jit(lambda o, p: jax.tree.map(lambda a: a[p].reshape(4, n, *a.shape[1:]), o))
-    first, med = _time(gather, big, perm, repeats=repeats)
-    rows.append({"component": "epoch gather of the observations (4 minibatches)",
-                 "fwd_bwd_ms": 1e3 * med, "first_s": first})
-    print(f"  {'epoch gather of the observations':46s} {1e3 * med:9.2f} ms", flush=True)
+        def adam(params, opt, grads):
+            upd, opt = tx.update(grads, opt, params)
+            return jax.tree.map(lambda p, u: p - 1e-4 * u, params, upd), opt
+
+        return adam, (params, tx.init(params), params)
+
+    timed("Adam step (all parameters)", adam_step)
+
+    def gather():
+        fn = lambda o, p: jax.tree.map(lambda a: a[p].reshape(4, n, *a.shape[1:]), o)
+        return fn, (_obs(key, 4 * n), jax.random.permutation(key, 4 * n))
+
+    timed("epoch gather of the observations (4 minibatches)", gather)
     return rows
 
 
@@ -170,11 +288,16 @@ def whole_updates(names, num_envs: int, steps: int, repeats: int, traced=(), log
                   top=15) -> tuple[list[dict], list[dict]]:
     rows, traces = [], []
     for name in names:
-        update, state, rollout = build_update(VARIANTS[name], num_envs, steps)
-        t0 = time.perf_counter()
-        compiled = update.lower(state, rollout, jax.random.key(2)).compile()
-        compile_s = time.perf_counter() - t0
-        _, med = _time(compiled, state, rollout, jax.random.key(3), repeats=repeats)
+        try:
+            update, state, rollout = build_update(VARIANTS[name], num_envs, steps)
+            t0 = time.perf_counter()
+            compiled = update.lower(state, rollout, jax.random.key(2)).compile()
+            compile_s = time.perf_counter() - t0
+            _, med = _time(compiled, state, rollout, jax.random.key(3), repeats=repeats)
+        except Exception as e:  # one variant's failure (memory, precision) must not end the run
+            rows.append({"variant": name, "overrides": VARIANTS[name], "error": _error_text(e)})
+            print(f"  {name:14s} ERROR {_error_text(e)}", flush=True)
+            continue
         rows.append({"variant": name, "overrides": VARIANTS[name], "compile_s": compile_s,
                      "update_s": med, "samples_per_s": num_envs * steps / med})
         print(f"  {name:14s} compile {compile_s:5.1f} s   update {med:.4f} s   "
@@ -246,8 +369,12 @@ def main(argv=None) -> int:
     parser.add_argument("--trace-dir", default="/tmp/jaxloco_trace")
     parser.add_argument("--top", type=int, default=15)
     parser.add_argument("--skip-components", action="store_true")
+    parser.add_argument("--time-budget", type=float, default=None, metavar="SECONDS",
+                        help="start no further whole-update variant once this many seconds "
+                             "have passed since the start (the one under way finishes)")
     parser.add_argument("--out", default=None, help="write every figure to this JSON file")
     args = parser.parse_args(argv)
+    t_start = time.perf_counter()
     dev = jax.devices()[0]
     n_mb = args.num_envs * args.steps // 4
     result = {"date": datetime.date.today().isoformat(), "command": " ".join(sys.argv),
@@ -265,13 +392,21 @@ def main(argv=None) -> int:
         result["components"] = components(n_mb, args.repeats)
         save()
     print("whole updates:")
-    result["updates"], result["traces"] = [], []
-    for name in args.variants:
+    result["updates"], result["traces"], result["skipped_variants"] = [], [], []
+    for i, name in enumerate(args.variants):
+        elapsed = time.perf_counter() - t_start
+        if args.time_budget is not None and elapsed > args.time_budget:
+            result["skipped_variants"] = list(args.variants[i:])
+            print(f"  time budget {args.time_budget:.0f} s spent ({elapsed:.0f} s): skipped "
+                  f"{' '.join(args.variants[i:])}", flush=True)
+            break
         rows, traces = whole_updates([name], args.num_envs, args.steps, args.repeats,
                                      args.trace, args.trace_dir, args.top)
         result["updates"] += rows
         result["traces"] += traces
         save()
+    result["elapsed_s"] = time.perf_counter() - t_start
+    save()
     return 0
 
 

@@ -83,6 +83,7 @@ Example::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any, Literal, NamedTuple, get_args
@@ -106,6 +107,7 @@ __all__ = [
     "ConvImpl",
     "AttentionImpl",
     "ComputeDtype",
+    "MatmulPrecision",
     "ENCODERS",
     "NetworkConfig",
     "ActorCritic",
@@ -128,6 +130,9 @@ AttentionImpl = Literal["folded", "flax"]
 """How the single-query attention is computed (``NetworkConfig.attention_impl``)."""
 ComputeDtype = Literal["float32", "bfloat16"]
 """The heightmap encoders' computation dtype (``NetworkConfig.compute_dtype``)."""
+MatmulPrecision = Literal["default", "tensorfloat32", "float32"]
+"""The precision of the heightmap encoders' float32 convolutions and attention products
+(``NetworkConfig.matmul_precision``): XLA's default, TensorFloat-32 or full float32."""
 
 ENCODERS: tuple[str, ...] = get_args(Encoder)
 """The encoder names :func:`make_actor_critic` accepts."""
@@ -178,6 +183,17 @@ class NetworkConfig:
         encoders' convolutions and attention (parameters stay float32 and are cast; matrix
         products accumulate in float32 on GPUs; the encoder output is cast back to float32).
         The MLPs, the action distribution and the losses always run in float32.
+      matmul_precision: the ``precision=`` of the heightmap encoders' convolutions (all
+        encoders, both ``conv_impl`` forms) and of the attention encoders' attention products
+        (both ``attention_impl`` forms): ``"default"`` (``None``: XLA's default, which on
+        recent NVIDIA GPUs may already round float32 inputs to TensorFloat-32),
+        ``"tensorfloat32"`` (``lax.Precision.HIGH``: TF32 inputs with float32 accumulation on
+        NVIDIA GPUs from Ampere on; plain float32 on the CPU) or ``"float32"``
+        (``lax.Precision.HIGHEST``: full float32). Same parameters, same function up to
+        rounding (TF32 keeps 10 mantissa bits, relative rounding 2^-11); the MLPs, the query
+        projection and the losses keep XLA's default. (The ``TF32_TF32_F32`` dot-algorithm
+        preset is not used: jax 0.10 lowers it to the default precision for a convolution and
+        XLA:CPU refuses it for a matrix product.)
     """
 
     encoder: Encoder = "footmap_attention"
@@ -202,9 +218,15 @@ class NetworkConfig:
     conv_impl: ConvImpl = "auto"
     attention_impl: AttentionImpl = "folded"
     compute_dtype: ComputeDtype = "float32"
+    matmul_precision: MatmulPrecision = "default"
 
 
 _DTYPES: dict[ComputeDtype, Any] = {"float32": None, "bfloat16": jnp.bfloat16}
+_PRECISIONS: dict[MatmulPrecision, jax.lax.Precision | None] = {
+    "default": None,
+    "tensorfloat32": jax.lax.Precision.HIGH,
+    "float32": jax.lax.Precision.HIGHEST,
+}
 
 _ACTIVATIONS: dict[Activation, Callable[[jnp.ndarray], jnp.ndarray]] = {
     "elu": nn.elu,
@@ -250,6 +272,8 @@ class _Conv(nn.Module):
     ``bias (cout,)``), computed by XLA's convolution or by im2col + one matrix product.
 
     ``dtype``: the computation dtype (inputs and parameters are cast to it; ``None``: float32).
+    ``precision``: the ``precision=`` of the convolution or of the im2col matrix product
+    (``None``: XLA's default).
     """
 
     features: int
@@ -257,6 +281,7 @@ class _Conv(nn.Module):
     strides: int = 1
     impl: ConvImpl = "auto"
     dtype: Any = None
+    precision: jax.lax.Precision | None = None
 
     @nn.compact
     def __call__(self, x: jnp.ndarray) -> jnp.ndarray:  # (N, H, W, C) -> (N, H', W', features)
@@ -275,7 +300,8 @@ class _Conv(nn.Module):
             pad = -self.features % 8
             k = jnp.pad(kernel, ((0, 0), (0, 0), (0, 0), (0, pad))) if pad else kernel
             y = jax.lax.conv_general_dilated(
-                x, k, (s, s), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC")
+                x, k, (s, s), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"),
+                precision=self.precision,
             )
             return (y[..., : self.features] if pad else y) + bias
         (oh, lo_h, hi_h), (ow, lo_w, hi_w) = (_same_pads(x.shape[1], kh, s),
@@ -286,7 +312,8 @@ class _Conv(nn.Module):
              for i in range(kh) for j in range(kw)],
             axis=-1,
         )  # (N, oh, ow, kh * kw * cin), ordered like kernel.reshape(-1, features)
-        return cols @ kernel.reshape(kh * kw * cin, self.features) + bias
+        w = kernel.reshape(kh * kw * cin, self.features)
+        return jnp.matmul(cols, w, precision=self.precision) + bias
 
 
 def _dense_general_init(shape: tuple[int, ...], n_in: int):
@@ -322,11 +349,13 @@ class _SingleQueryAttention(nn.Module):
     tok_t)`` (``q_h . b_k,h`` is the same for every token and cancels), ``o_h = W_v,h^T (sum_t
     a_h,t tok_t) + b_v,h`` (the weights sum to 1). Parameter names and shapes are those of
     ``nn.MultiHeadDotProductAttention(num_heads, qkv_features=d, out_features=d)``, so the two
-    forms are interchangeable on the same parameters.
+    forms are interchangeable on the same parameters. ``precision``: the ``precision=`` of every
+    product (``None``: XLA's default).
     """
 
     num_heads: int
     dtype: Any = None
+    precision: jax.lax.Precision | None = None
 
     @nn.compact
     def __call__(self, x: jnp.ndarray, tokens: jnp.ndarray) -> jnp.ndarray:
@@ -340,13 +369,14 @@ class _SingleQueryAttention(nn.Module):
         dt = self.dtype or jnp.float32
         x, tokens, wq, bq, wk, wv, bv, wo, bo = (
             a.astype(dt) for a in (x, tokens, wq, bq, wk, wv, bv, wo, bo))
-        q = jnp.einsum("nc,chd->nhd", x, wq) + bq                      # (N, H, D)
-        u = jnp.einsum("nhd,chd->nhc", q, wk) / jnp.sqrt(jnp.asarray(hd, dt))  # (N, H, d)
-        logits = jnp.einsum("ntc,nhc->nht", tokens, u)                 # (N, H, T)
+        ein = functools.partial(jnp.einsum, precision=self.precision)
+        q = ein("nc,chd->nhd", x, wq) + bq                              # (N, H, D)
+        u = ein("nhd,chd->nhc", q, wk) / jnp.sqrt(jnp.asarray(hd, dt))  # (N, H, d)
+        logits = ein("ntc,nhc->nht", tokens, u)                         # (N, H, T)
         weights = jax.nn.softmax(logits.astype(jnp.float32), axis=-1).astype(dt)
-        ctx = jnp.einsum("nht,ntc->nhc", weights, tokens)              # (N, H, d)
-        o = jnp.einsum("nhc,chd->nhd", ctx, wv) + bv                    # (N, H, D)
-        return jnp.einsum("nhd,hdo->no", o, wo) + bo                    # (N, d)
+        ctx = ein("nht,ntc->nhc", weights, tokens)                      # (N, H, d)
+        o = ein("nhc,chd->nhd", ctx, wv) + bv                           # (N, H, D)
+        return ein("nhd,hdo->no", o, wo) + bo                           # (N, d)
 
 
 class _MLP(nn.Module):
@@ -375,22 +405,26 @@ class _AttentionEncoder(nn.Module):
         cfg = self.config
         act = _ACTIVATIONS[cfg.activation]
         dt = _DTYPES[cfg.compute_dtype]
+        prec = _PRECISIONS[cfg.matmul_precision]
         d = cfg.d_model
         n_extra = 3 + (NUM_FEET if self.use_footmap else 0)
         k = (cfg.kernel_size, cfg.kernel_size)
+        conv = functools.partial(_Conv, kernel_size=k, impl=cfg.conv_impl, dtype=dt,
+                                 precision=prec)
         h = heights_from_scan(obs.scan_xyz, cfg)[..., None]  # (N, 17, 11, 1)
-        f = act(_Conv(cfg.cnn_channels, k, impl=cfg.conv_impl, dtype=dt, name="conv_0")(h))
-        # (N, 17, 11, d - n_extra)
-        f = _Conv(d - n_extra, k, impl=cfg.conv_impl, dtype=dt, name="conv_1")(f)
+        f = act(conv(cfg.cnn_channels, name="conv_0")(h))
+        f = conv(d - n_extra, name="conv_1")(f)  # (N, 17, 11, d - n_extra)
         parts = [obs.scan_xyz, f] + ([obs.footmap] if self.use_footmap else [])
         tokens = jnp.concatenate([p.astype(f.dtype) for p in parts], axis=-1)
         tokens = tokens.reshape(tokens.shape[0], -1, d)  # (N, 187, d)
         query = nn.Dense(d, name="query")(obs.proprio)  # (N, d), float32
         if cfg.attention_impl == "folded":
-            z = _SingleQueryAttention(cfg.num_heads, dtype=dt, name="mha")(query, tokens)
+            z = _SingleQueryAttention(cfg.num_heads, dtype=dt, precision=prec, name="mha")(
+                query, tokens)
         else:
             z = nn.MultiHeadDotProductAttention(
-                num_heads=cfg.num_heads, qkv_features=d, out_features=d, dtype=dt, name="mha"
+                num_heads=cfg.num_heads, qkv_features=d, out_features=d, dtype=dt,
+                precision=prec, name="mha",
             )(query[:, None, :], tokens, tokens)[:, 0, :]
         return z.astype(jnp.float32)  # (N, d)
 
@@ -403,9 +437,10 @@ class _CNNEncoder(nn.Module):
         cfg = self.config
         act = _ACTIVATIONS[cfg.activation]
         dt = _DTYPES[cfg.compute_dtype]
+        prec = _PRECISIONS[cfg.matmul_precision]
         h = heights_from_scan(obs.scan_xyz, cfg)[..., None]
-        f = act(_Conv(cfg.cnn_channels, (5, 5), impl=cfg.conv_impl, dtype=dt, name="conv_0")(h))
-        f = act(_Conv(2 * cfg.cnn_channels, (5, 5), 2, cfg.conv_impl, dt, name="conv_1")(f))
+        f = act(_Conv(cfg.cnn_channels, (5, 5), 1, cfg.conv_impl, dt, prec, name="conv_0")(h))
+        f = act(_Conv(2 * cfg.cnn_channels, (5, 5), 2, cfg.conv_impl, dt, prec, name="conv_1")(f))
         f = f.reshape(f.shape[0], -1).astype(jnp.float32)
         return nn.Dense(cfg.d_model, name="linear")(f)
 
@@ -426,9 +461,11 @@ class _TransformerEncoder(nn.Module):
         cfg = self.config
         act = _ACTIVATIONS[cfg.activation]
         d = cfg.d_model
+        prec = _PRECISIONS[cfg.matmul_precision]
         h = heights_from_scan(obs.scan_xyz, cfg)[..., None]
-        f = act(_Conv(cfg.cnn_channels, (5, 5), impl=cfg.conv_impl, name="conv_0")(h))
-        f = _Conv(d, (3, 3), 2, cfg.conv_impl, name="conv_1")(f)  # (N, 9, 6, d)
+        f = act(_Conv(cfg.cnn_channels, (5, 5), impl=cfg.conv_impl, precision=prec,
+                      name="conv_0")(h))
+        f = _Conv(d, (3, 3), 2, cfg.conv_impl, precision=prec, name="conv_1")(f)  # (N, 9, 6, d)
         n = f.shape[0]
         prop = nn.Dense(d, name="proprio_token")(obs.proprio)[:, None, :]
         x = jnp.concatenate([prop, f.reshape(n, -1, d)], axis=1)  # (N, 1 + 54, d)
@@ -528,7 +565,8 @@ def _check_config(cfg: NetworkConfig) -> None:
         )
     for name, allowed in (("conv_impl", get_args(ConvImpl)),
                           ("attention_impl", get_args(AttentionImpl)),
-                          ("compute_dtype", get_args(ComputeDtype))):
+                          ("compute_dtype", get_args(ComputeDtype)),
+                          ("matmul_precision", get_args(MatmulPrecision))):
         if getattr(cfg, name) not in allowed:
             raise ValueError(
                 f"{fn}: argument 'config.{name}' is {getattr(cfg, name)!r}; "
@@ -595,8 +633,10 @@ def make_actor_critic(config: NetworkConfig | None = None) -> ActorCritic:
       An :class:`ActorCritic` of pure, jit-able functions.
 
     Raises:
-      ValueError: an unknown ``config.encoder`` or ``config.activation`` (the message names the
-        argument and lists the accepted names), or inconsistent widths / head counts.
+      ValueError: an unknown ``config.encoder``, ``config.activation``, ``config.conv_impl``,
+        ``config.attention_impl``, ``config.compute_dtype`` or ``config.matmul_precision`` (the
+        message names the argument and lists the accepted names), or inconsistent widths /
+        head counts.
 
     Example::
 

@@ -44,6 +44,7 @@ ENUMS = [
     (networks.NetworkConfig, "conv_impl", _check_network),
     (networks.NetworkConfig, "attention_impl", _check_network),
     (networks.NetworkConfig, "compute_dtype", _check_network),
+    (networks.NetworkConfig, "matmul_precision", _check_network),
     (ppo.PPOConfig, "schedule", _check_ppo),
     (ppo.PPOConfig, "advantage_normalization", _check_ppo),
 ]

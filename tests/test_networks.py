@@ -2,6 +2,8 @@
 
 import functools
 import math
+import re
+from typing import get_args
 
 import jax
 import jax.numpy as jnp
@@ -286,3 +288,82 @@ def test_unknown_attention_impl_and_dtype_name_the_argument():
         make_actor_critic(NetworkConfig(attention_impl="fast"))
     with pytest.raises(ValueError, match="config.compute_dtype"):
         make_actor_critic(NetworkConfig(compute_dtype="float16"))
+
+
+_PRECISION_NAMES = {"default": "DEFAULT", "tensorfloat32": "HIGH", "float32": "HIGHEST"}
+
+
+def _op_precisions(net, params, obs) -> list[str]:
+    """The lhs precision of every convolution and dot_general in ``net.apply``'s StableHLO."""
+    text = jax.jit(net.apply).lower(params, obs).as_text()
+    return re.findall(r"precision(?:_config)? = \[(?:#stablehlo<precision )?(\w+)", text)
+
+
+def _outputs_loss_and_grads(obs, **overrides):
+    """``((mean, log_std, value), loss, grads)`` of :func:`_ppo_loss_and_grads`'s loss of the
+    footmap-attention actor-critic, at the shared parameters, in one compiled call."""
+    net = make_actor_critic(NetworkConfig(**overrides))
+    rng = np.random.default_rng(7)
+    actions = jnp.asarray(rng.normal(size=(*obs.proprio.shape[:-1], 12)), jnp.float32)
+    adv = jnp.asarray(rng.normal(size=obs.proprio.shape[:-1]), jnp.float32)
+
+    def loss(p):
+        mean, log_std, value = net.apply(p, obs)
+        logp = networks.gaussian_log_prob(mean, log_std, actions)
+        return -jnp.mean(adv * logp) + jnp.mean(jnp.square(value)), (mean, log_std, value)
+
+    (value, outputs), grads = jax.jit(jax.value_and_grad(loss, has_aux=True))(
+        _built("footmap_attention")[1])
+    return outputs, value, grads
+
+
+@pytest.mark.parametrize("encoder", ["footmap_attention", "attention", "cnn", "transformer"])
+@pytest.mark.parametrize("precision", get_args(networks.MatmulPrecision))
+def test_matmul_precision_keeps_the_parameter_tree(encoder, precision):
+    # law: the precision changes how the products are computed, never the parameters: the same
+    # tree, shapes and dtypes as the default.
+    shapes = lambda cfg: jax.eval_shape(make_actor_critic(cfg).init, jax.random.key(0),
+                                        _obs((1,)))
+    ref = shapes(NetworkConfig(encoder=encoder))
+    params = shapes(NetworkConfig(encoder=encoder, matmul_precision=precision))
+    assert jax.tree.structure(params) == jax.tree.structure(ref)
+    assert jax.tree.leaves(params) == jax.tree.leaves(ref)  # ShapeDtypeStructs
+
+
+@pytest.mark.parametrize(("conv_impl", "attention_impl"), [("im2col", "folded"), ("xla", "flax")])
+@pytest.mark.parametrize("precision", get_args(networks.MatmulPrecision))
+def test_matmul_precision_reaches_every_encoder_product(precision, conv_impl, attention_impl):
+    # law: each attention encoder's 2 convolutions and 6 attention products (folded: 6 einsums;
+    # flax: Q/K/V/out projections and 2 attention einsums) carry the precision; the other
+    # products (query projection, MLPs) keep the default.
+    obs = _obs((8,), seed=11)
+    net = make_actor_critic(NetworkConfig(matmul_precision=precision, conv_impl=conv_impl,
+                                          attention_impl=attention_impl))
+    ops = _op_precisions(net, _built("footmap_attention")[1], obs)
+    name = _PRECISION_NAMES[precision]
+    if precision == "default":
+        assert set(ops) == {"DEFAULT"}, ops
+    else:
+        assert ops.count(name) == 2 * 8 and set(ops) == {"DEFAULT", name}, ops
+
+
+@pytest.mark.parametrize(("conv_impl", "attention_impl"), [("im2col", "folded"), ("xla", "flax")])
+def test_matmul_precisions_agree_with_float32(conv_impl, attention_impl):
+    # law: every precision computes the same function as full float32 up to rounding: the
+    # outputs, the loss and the whole gradient within 1e-4 relative (TF32 rounds each product's
+    # inputs to 2^-11 relative; on the CPU every setting computes float32).
+    obs = _obs((8,), seed=13)
+    kw = dict(conv_impl=conv_impl, attention_impl=attention_impl)
+    ref_out, ref_loss, ref_grads = _outputs_loss_and_grads(obs, matmul_precision="float32", **kw)
+    flat = lambda t: jnp.concatenate([x.ravel() for x in jax.tree.leaves(t)])
+    for precision in ("default", "tensorfloat32"):
+        out, loss, grads = _outputs_loss_and_grads(obs, matmul_precision=precision, **kw)
+        assert abs(float(loss - ref_loss)) <= 1e-4 * abs(float(ref_loss)), precision
+        assert _rel(flat(grads), flat(ref_grads)) < 1e-4, precision
+        for a, b in zip(out, ref_out, strict=True):
+            assert _rel(a, b) < 1e-4, precision
+
+
+def test_unknown_matmul_precision_names_the_argument():
+    with pytest.raises(ValueError, match=r"config\.matmul_precision.*'tf32'.*tensorfloat32"):
+        make_actor_critic(NetworkConfig(matmul_precision="tf32"))

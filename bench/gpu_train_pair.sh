@@ -5,7 +5,7 @@
 # 2. the MLP baseline (same preset, encoder mlp, every robot starting at level 0) from scratch
 #    for as many iterations as the paper's method has now run (the same env-step budget), or
 #    $MLP_S seconds, whichever ends first (exported to $OUT/paper-mlp.tgz).
-source bench/gpu_setup.sh
+[ -z "$JAXLOCO_SETUP" ] && source bench/gpu_setup.sh
 FROM=${FROM:-policies/paper-footmap-attention} RUN=paper PAPER_S=${OURS_S:-380} \
   SETS="env.terrain.max_init_level=0" bash bench/gpu_curriculum.sh
 it=$(python3 -c "import json; print(json.loads(open('runs/paper/metrics.jsonl').read().splitlines()[-1])['iteration'] + 1)")

@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# One device command when only one may come: the paired training (bench/gpu_train_pair.sh, ours
+# resumed for $OURS_S s, the MLP baseline on as many iterations within $MLP_S s), then a reduced
+# paper protocol of both fresh policies (every terrain x levels 0-9 x $EVAL_N robots, the stones
+# sweep) within $EVAL_S s. Results under $OUT.
+source bench/gpu_setup.sh
+bash bench/gpu_train_pair.sh
+[ "${EVAL_S:-150}" -gt 0 ] && timeout "${EVAL_S:-150}" python3 examples/evaluate.py \
+  --run policies/paper --name ours --run policies/paper-mlp --name mlp \
+  --num-robots "${EVAL_N:-50}" --batch-size 8192 --out "$OUT/eval" 2>&1 | tee "$OUT/eval.log"

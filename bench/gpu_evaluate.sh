@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One device command: the paper's protocol for the committed curriculum policies, then the update
-# profile. Each part bounded by `timeout`; results under $OUT.
+# profile. Each part bounded by `timeout`; back under $OUT: gpu.txt, log, eval.tgz, profile.json.
 # 1. the paper's method and the MLP baseline, every terrain (15) x levels 0-9 x $EVAL_N robots,
 #    20 s at 1 m/s, and the stones velocity sweep (one results.csv, the tables, the figure);
 # 2. the paper's method at random spawn headings (commanded along world +x), training terrains;
@@ -10,10 +10,11 @@ N=${EVAL_N:-200}
 OURS=${OURS:-policies/paper-footmap-attention}
 MLP=${MLP:-policies/paper-mlp}
 timeout "${EVAL_S:-330}" python3 examples/evaluate.py --run "$OURS" --name ours --run "$MLP" \
-  --name mlp --num-robots "$N" --batch-size 8192 --out "$OUT/eval" 2>&1 | tee "$OUT/eval.log"
+  --name mlp --num-robots "$N" --batch-size 8192 --out eval/protocol 2>&1 | tee -a "$OUT/log"
 timeout "${HEADING_S:-80}" python3 examples/evaluate.py --run "$OURS" --name ours-random-heading \
   --random-heading --terrains training --no-sweep --num-robots "$N" --batch-size 8192 \
-  --out "$OUT/eval_heading" 2>&1 | tee "$OUT/eval_heading.log"
+  --out eval/heading 2>&1 | tee -a "$OUT/log"
+tar czf "$OUT/eval.tgz" eval
 [ "${PROFILE_S:-100}" -gt 0 ] && timeout "${PROFILE_S:-100}" python3 bench/profile_update.py \
   --repeats 3 --variants folded_f32 folded_tf32 folded_bf16 --trace folded_f32 \
-  --time-budget $(( ${PROFILE_S:-100} - 25 )) --out "$OUT/profile.json" 2>&1 | tee "$OUT/profile.log"
+  --time-budget $(( ${PROFILE_S:-100} - 25 )) --out "$OUT/profile.json" 2>&1 | tee -a "$OUT/log"

@@ -271,7 +271,11 @@ def test_the_step_reproduces_its_golden_values(fns, start):
     """The step's outputs equal those of the step before it was split into named parts
     (``_measure``, ``_reward_terms``, ``_termination``, ``_auto_reset``; the golden file was
     written by this test at commit aac63f6, with ``JAXLOCO_WRITE_GOLDEN=<path>``). On this CPU
-    they agreed bit for bit; the tolerance leaves room for another XLA build."""
+    they agreed bit for bit; the tolerance leaves room for another XLA build or CPU. The height
+    scan gets a wider one: a scan point on a step edge turns a rounding-sized change of the base
+    position into a height change scaled by the edge's slope (on another CPU, 2 of 2805 heights
+    moved by 6e-5 m after three steps); a split that changed what the step computes would move
+    them by centimetres."""
     got = _golden_rollout(fns, start)
     if os.environ.get("JAXLOCO_WRITE_GOLDEN"):
         np.savez_compressed(os.environ["JAXLOCO_WRITE_GOLDEN"], **got)
@@ -279,4 +283,5 @@ def test_the_step_reproduces_its_golden_values(fns, start):
     assert sorted(want.files) == sorted(got)
     assert np.abs(want["2/qpos"] - want["0/qpos"]).max() > 1e-3  # the robots move
     for name in want.files:
-        np.testing.assert_allclose(got[name], want[name], rtol=1e-5, atol=1e-5, err_msg=name)
+        tol = 1e-3 if name.endswith("/scan_z") else 1e-5
+        np.testing.assert_allclose(got[name], want[name], rtol=1e-5, atol=tol, err_msg=name)

@@ -100,7 +100,9 @@ assert len(_EXACT_VERTICAL) == 8
        vec_st)
 def test_finite_gradients_at_every_orientation(quat, v):
     value, g = yaw_grad(quat)
-    assert np.isfinite(float(value)) and -math.pi <= float(value) <= math.pi
+    # within [-pi, pi] up to float32 rounding (float32(pi) = 3.14159274 > math.pi)
+    pi32 = float(np.float32(math.pi))
+    assert np.isfinite(float(value)) and -pi32 <= float(value) <= pi32
     assert np.isfinite(np.asarray(g)).all()
     assert all(np.isfinite(np.asarray(j)).all() for j in base_to_yaw_jac(quat, v))
 

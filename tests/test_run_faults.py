@@ -325,6 +325,7 @@ def _documented_train_commands() -> list[list[str]]:
         text = text.replace("$T", "--preset paper --set log_every=5 --no-progress "
                                   "--set env.terrain.max_init_level=0")
         text = re.sub(r'"\$\{args\[@\]\}"', "--set env.terrain.max_init_level=0", text)
+        text = re.sub(r'"\$\{start\[@\]\}"', "--preset paper --iterations 60", text)
         text = re.sub(r'\$\(\([^)]*\)\)|"?\$\{?\w+(:-\d+)?\}?"?', "60", text)
         for line in text.splitlines():
             if "examples/train.py" in line and not line.lstrip().startswith("#"):

@@ -491,18 +491,23 @@ def _accumulate_outcome(acc: RobotOutcome, t, state, action, active):
     return acc, None
 
 
+def _protocol_commands(env, state, velocity: jnp.ndarray):
+    """The protocol's commands for freshly reset robots: ``velocity (N,)`` m/s along world +x
+    (the column's walking direction) whatever the spawn heading, no yaw rate: straight ahead
+    for robots facing +x, at an angle with ``EvalConfig.random_heading``. The spawn yaw is read
+    only when headings vary (``spawn_yaw_range``; the tests' toy environments have no MuJoCo
+    state)."""
+    if not getattr(env.config, "spawn_yaw_range", 0.0):
+        return set_commands(env, state, velocity)
+    yaw0 = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
+    return set_commands(env, state, velocity, -yaw0, yaw0)
+
+
 @functools.partial(jax.jit, static_argnames=("apply", "num_steps"))
 def _protocol_rollout(env, params, keys, column, velocity, *, apply, num_steps) -> RobotOutcome:
     """:func:`make_rollout`'s rollout; ``env`` is an argument (a pytree), not a closure."""
-    state = jax.vmap(env.reset_at)(keys, column, jnp.zeros_like(column))
-    # along world +x (the column's walking direction) whatever the spawn heading: straight
-    # ahead for the protocol's robots (yaw 0), at a random angle with ``random_heading``;
-    # the spawn yaw is read only when headings vary (toy test envs have no MuJoCo state)
-    if getattr(env.config, "spawn_yaw_range", 0.0):
-        yaw0 = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
-        state = set_commands(env, state, velocity, -yaw0, yaw0)
-    else:
-        state = set_commands(env, state, velocity)
+    state = _protocol_commands(env, jax.vmap(env.reset_at)(keys, column, jnp.zeros_like(column)),
+                               velocity)
     n = column.shape[0]
     f0, b0 = jnp.zeros(n, jnp.float32), jnp.zeros(n, bool)
     acc0 = RobotOutcome(b0, b0, f0, f0, f0, jnp.zeros(n, jnp.int32))
@@ -624,16 +629,15 @@ def summarize(outcome: RobotOutcome, task: Task, cfg: EvalConfig, method: str) -
 
 
 @functools.lru_cache(maxsize=4)
-def _eval_env(base: EnvConfig, cfg: EvalConfig,
-              random_heading: bool = False) -> tuple[LocomotionEnv, Task]:
+def _eval_env(base: EnvConfig, cfg: EvalConfig) -> tuple[LocomotionEnv, Task]:
     """The evaluation environment for ``(base, cfg)`` (spawn headings uniform in ``[-pi, pi]``
-    with ``random_heading``) and its tasks; the last few are kept (``lru_cache``), so evaluating
+    with ``cfg.random_heading``) and its tasks; the last few are kept (``lru_cache``), so evaluating
     several checkpoints of one run builds the grid and the model once."""
     env_cfg = eval_env_config(base, cfg)
     task = make_tasks(cfg)
     grid = build_eval_grid(jax.random.PRNGKey(cfg.terrain_seed), cfg.terrain, task.columns,
                            _rows_needed(cfg, env_cfg.spawn_xy_range))
-    if random_heading:
+    if cfg.random_heading:
         env_cfg = dataclasses.replace(env_cfg, spawn_yaw_range=math.pi)
     return LocomotionEnv(env_cfg, grid=grid), task
 
@@ -681,7 +685,7 @@ def evaluate_policy(policy: Policy | Callable[[Any], Policy], base: EnvConfig, c
     Returns:
       Rows of :data:`CSV_COLUMNS` (see :func:`summarize`).
     """
-    env, task = _eval_env(base, cfg, cfg.random_heading)
+    env, task = _eval_env(base, cfg)
     policy = _resolve(policy, env)
     rollout = make_rollout(env, policy.apply, env.config.max_episode_steps)
     outcome = run_robots(rollout, policy.params, task, cfg.batch_size, cfg.seed, progress)
@@ -725,8 +729,8 @@ def direction_sweep(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
     """
     cfg = EvalConfig(terrains=(terrain_name,), levels=(level,), num_robots=num_robots,
                      duration_s=duration_s, velocity=velocity, sweep_terrain=None,
-                     batch_size=num_robots, seed=seed)
-    env, _ = _eval_env(base, cfg, random_heading)
+                     batch_size=num_robots, seed=seed, random_heading=random_heading)
+    env, _ = _eval_env(base, cfg)
     policy = _resolve(policy, env)
     num_steps = env.config.max_episode_steps
     keys = _robot_keys(seed, np.arange(num_robots))

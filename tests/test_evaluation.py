@@ -274,13 +274,13 @@ def test_random_heading_robots_face_anywhere_and_are_commanded_along_world_x():
     from jaxloco import frames
 
     cfg = dataclasses.replace(SMALL, random_heading=True, num_robots=16)
-    env, _ = ev._eval_env(EnvConfig(), cfg, cfg.random_heading)
+    env, _ = ev._eval_env(EnvConfig(), cfg)
     assert env.config.spawn_yaw_range == pytest.approx(np.pi)
     n = 16
     zeros = jnp.zeros(n, jnp.int32)
     state = jax.vmap(env.reset_at)(jax.random.split(jax.random.PRNGKey(0), n), zeros, zeros)
     yaw = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
     assert np.ptp(np.asarray(yaw)) > 3.0
-    state = ev.set_commands(env, state, jnp.ones(n), -yaw, yaw)
+    state = ev._protocol_commands(env, state, jnp.ones(n))  # what the rollout does
     np.testing.assert_allclose(state.W_command[:, :2], np.tile([1.0, 0.0], (n, 1)), atol=1e-6)
     np.testing.assert_array_equal(state.W_command[:, 2], 0.0)  # no yaw rate

@@ -236,11 +236,11 @@ def components(n: int, repeats: int) -> list[dict]:
             mod = nn.MultiHeadDotProductAttention(num_heads=cfg.num_heads, qkv_features=64,
                                                   out_features=64)
             params = mod.init(key, query[:1, None], tokens[:1], tokens[:1])
-            loss = lambda p, q, t: jnp.sum(jnp.square(mod.apply(p, q[:, None], t, t)))
+            loss = lambda p, q, t: _sq(mod.apply(p, q[:, None], t, t))
         else:
             mod = networks._SingleQueryAttention(cfg.num_heads, dtype=dtype)
             params = mod.init(key, query[:1], tokens[:1])
-            loss = lambda p, q, t: jnp.sum(jnp.square(mod.apply(p, q, t).astype(jnp.float32)))
+            loss = lambda p, q, t: _sq(mod.apply(p, q, t))
         return loss, params, (query, tokens)
 
     for impl, dtype in (("flax", None), ("folded", None), ("folded", jnp.bfloat16)):
@@ -250,7 +250,7 @@ def components(n: int, repeats: int) -> list[dict]:
     mlp = networks._MLP((512, 256, 128), 12, "elu")
     xin = jax.random.normal(key, (n, 112))
     row("policy MLP 112-512-256-128-12",
-        lambda: (lambda p, x: jnp.sum(mlp.apply(p, x) ** 2), mlp.init(key, xin[:1]), (xin,)))
+        lambda: (lambda p, x: _sq(mlp.apply(p, x)), mlp.init(key, xin[:1]), (xin,)))
 
     tx = optax.chain(optax.clip_by_global_norm(1.0), optax.scale_by_adam())
 

@@ -70,6 +70,11 @@ VARIANTS = {
     "folded_tf32": dict(attention_impl="folded", matmul_precision="tensorfloat32"),
     "folded_highest": dict(attention_impl="folded", matmul_precision="float32"),
     "flax_bf16": dict(attention_impl="flax", compute_dtype="bfloat16"),
+    # the convolutions as im2col + one matrix product (the CPU's form) on the GPU too
+    "im2col_f32": dict(attention_impl="folded", conv_impl="im2col"),
+    "im2col_tf32": dict(attention_impl="folded", conv_impl="im2col",
+                        matmul_precision="tensorfloat32"),
+    "im2col_bf16": dict(attention_impl="folded", conv_impl="im2col", compute_dtype="bfloat16"),
     # the AME baseline (no foot map), as it was and as it is now
     "attention_flax_f32": dict(encoder="attention", attention_impl="flax"),
     "attention_folded_f32": dict(encoder="attention", attention_impl="folded"),

@@ -811,8 +811,14 @@ def train(
         if stage not in compiled:
             t0 = time.perf_counter()
             fn = make_train_iteration(stage_env(env, config, stage), ppos[stage], config, mesh)
-            compiled[stage] = fn.lower(carry, run_key).compile()
-            compile_s += time.perf_counter() - t0
+            lowered = fn.lower(carry, run_key)
+            t1 = time.perf_counter()
+            compiled[stage] = lowered.compile()
+            t2 = time.perf_counter()
+            compile_s += t2 - t0
+            # where compile time goes: tracing + lowering to StableHLO (Python, JAX) vs XLA
+            _say(lead, f"compiled stage {stage}: trace + lower {t1 - t0:.1f} s, "
+                       f"XLA {t2 - t1:.1f} s")
         return compiled[stage]
 
     if start < config.iterations:  # compile before the progress bar starts its clock

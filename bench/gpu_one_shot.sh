@@ -4,7 +4,7 @@
 # paper protocol of both fresh policies (every terrain x levels 0-9 x $EVAL_N robots, the stones
 # sweep) within $EVAL_S s. Back under $OUT (at most 8 files come back): gpu.txt, log (every
 # part's output), paper.tgz, paper-mlp.tgz, eval.tgz.
-source bench/gpu_setup.sh
+[ -z "$JAXLOCO_SETUP" ] && source bench/gpu_setup.sh
 bash bench/gpu_train_pair.sh
 [ "${EVAL_S:-150}" -gt 0 ] && timeout "${EVAL_S:-150}" python3 examples/evaluate.py \
   --run policies/paper --name ours --run policies/paper-mlp --name mlp \

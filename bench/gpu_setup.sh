@@ -5,3 +5,9 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
   --target /tmp/site .whl/*.whl || exit 1
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 OUT=${OUT:-/tmp/out} JAXLOCO_SETUP=1
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
+# iterations_done RUN_DIR: how many iterations RUN_DIR's metrics.jsonl records (its last + 1)
+iterations_done() {
+  python3 -c "import json, sys; print(json.loads(open(sys.argv[1] + '/metrics.jsonl')
+    .read().splitlines()[-1])['iteration'] + 1)" "$1"
+}
+export -f iterations_done

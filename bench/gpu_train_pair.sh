@@ -8,7 +8,7 @@
 [ -z "$JAXLOCO_SETUP" ] && source bench/gpu_setup.sh
 FROM=${FROM:-policies/paper-footmap-attention} RUN=paper PAPER_S=${OURS_S:-380} \
   SETS="env.terrain.max_init_level=0" bash bench/gpu_curriculum.sh
-it=$(python3 -c "import json; print(json.loads(open('runs/paper/metrics.jsonl').read().splitlines()[-1])['iteration'] + 1)")
+it=$(iterations_done runs/paper)
 echo "the paper's method has run $it iterations; the MLP baseline gets as many" | tee -a "$OUT/log"
 FROM= RUN=paper-mlp ENCODER=mlp ITERATIONS=$it PAPER_S=${MLP_S:-150} \
   SETS="env.terrain.max_init_level=0" bash bench/gpu_curriculum.sh

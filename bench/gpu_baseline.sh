@@ -6,6 +6,8 @@
 # policies/paper-footmap-attention: the same env-step budget), then the paper's protocol (15
 # terrains x levels 0-9 x $EVAL_N robots, the stones sweep) for each of the two, one evaluate.py
 # call each so that one stopped by its limit keeps the other.
+# policies/paper-mlp (111 iterations, trained on the CPU) is committed; this retrains it on the card,
+# so that the pair's training throughput and curves come from one GPU.
 # Back under $OUT: gpu.txt, log, updates.json, paper-mlp.tgz, eval.tgz.
 source bench/gpu_setup.sh
 OURS=${OURS:-policies/paper-footmap-attention}

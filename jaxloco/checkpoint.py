@@ -381,29 +381,50 @@ def save_policy(
     *,
     obs_example=None,
     meta: dict | None = None,
+    overwrite: bool = False,
 ) -> Path:
     """Write a policy-only checkpoint (the train state, no robots) as ``run_dir/checkpoints/step``.
 
     With ``config.json`` beside it (:func:`jaxloco.config.save_config`) the directory is a run
     that ``restore_train_state``, ``examples/evaluate.py --run`` and ``train(resume=True)`` read.
+    A policy directory holds one policy: where ``run_dir`` already has checkpoints, the call
+    raises ``FileExistsError`` unless ``overwrite``, which replaces them all (the new checkpoint
+    is written beside the old ones and swapped in by renames, so an interruption leaves the old
+    policy or the new one, not neither).
 
     Args:
       run_dir: the output directory (created).
       train_state: the :class:`~jaxloco.ppo.TrainState`.
-      step: the step it is saved as (the iterations it was trained for).
+      step: the step it is saved as (the iterations it was trained for, >= 0).
       obs_example: one robot's observation (recorded as :func:`observation_spec`, so that
         loading needs no environment); ``None`` records none.
       meta: extra JSON (e.g. where the policy came from).
+      overwrite: replace the checkpoints ``run_dir`` already holds.
 
     Returns:
       The checkpoint's directory.
+
+    Raises:
+      FileExistsError: ``run_dir`` holds checkpoints and ``overwrite`` is false.
+      ValueError: ``step`` is negative.
     """
+    import shutil
+
     import orbax.checkpoint as ocp
 
+    if int(step) < 0:
+        raise ValueError(f"save_policy: step must be >= 0, got {step}")
+    run_dir = Path(run_dir).absolute()
+    existing = checkpoint_steps(run_dir)
+    if existing and not overwrite:
+        raise FileExistsError(
+            f"save_policy: run_dir={str(run_dir)!r} already holds checkpoint step(s) {existing}; "
+            "pass overwrite=True to replace them, or choose another directory")
     spec = None if obs_example is None else observation_spec(obs_example)
     meta = {**(meta or {}), "kind": "policy", "step": int(step), "observation": spec}
-    manager = checkpoint_manager(run_dir, keep=1)
-    manager.save(
+    staging = run_dir / f".save_policy-{time.time_ns()}"  # its own manager: no step to skip
+    manager = checkpoint_manager(staging, keep=1)
+    saved = manager.save(
         int(step),
         args=ocp.args.Composite(
             train_state=ocp.args.StandardSave(_to_savable(jax.device_get(train_state))),
@@ -411,7 +432,17 @@ def save_policy(
         ),
     )
     manager.wait_until_finished()
-    return Path(run_dir).absolute() / "checkpoints" / str(int(step))
+    manager.close()
+    if not saved:  # orbax declines without raising; never leave a directory that looks saved
+        shutil.rmtree(staging, ignore_errors=True)
+        raise RuntimeError(f"save_policy: orbax did not save step {step} in {staging}")
+    target = run_dir / "checkpoints"
+    retired = staging / "replaced"
+    if target.exists():
+        target.rename(retired)
+    (staging / "checkpoints").rename(target)
+    shutil.rmtree(staging, ignore_errors=True)
+    return target / str(int(step))
 
 
 def restore_train_state(

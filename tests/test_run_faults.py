@@ -303,6 +303,30 @@ def test_a_policy_only_checkpoint_resumes_and_loads_without_an_environment(base_
     assert result.iterations == 5 and int(result.carry.train_state.step) == int(state.step) + 1
 
 
+def test_save_policy_refuses_an_occupied_directory_and_overwrite_replaces_it(base_run, tmp_path):
+    # Law: a policy directory holds exactly the policy last saved into it, never an older one
+    # beside a newer config (orbax alone skips a step that exists, and one older than the last).
+    state, step = checkpoint.restore_train_state(base_run)
+    policy = tmp_path / "policy"
+    obs = ToyEnv().reset(jax.random.PRNGKey(0)).obs
+    checkpoint.save_policy(policy, state, step, obs_example=obs)
+    shutil.copy(base_run / "config.json", policy / "config.json")
+    with pytest.raises(FileExistsError, match=r"run_dir=.*policy.*step\(s\) \[4\].*overwrite"):
+        checkpoint.save_policy(policy, state, step, obs_example=obs)
+    changed = state._replace(params=jax.tree.map(lambda a: a + 1.0, state.params))
+    for new_step in (step, 2):  # the same step, then an older one
+        checkpoint.save_policy(policy, changed, new_step, obs_example=obs, overwrite=True)
+        assert checkpoint.checkpoint_steps(policy) == [new_step]
+        loaded, got = checkpoint.restore_train_state(policy)
+        assert got == new_step
+        for a, b in zip(jax.tree.leaves(loaded.params), jax.tree.leaves(changed.params),
+                        strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert sorted(p.name for p in policy.iterdir()) == ["checkpoints", "config.json"]
+    with pytest.raises(ValueError, match="step must be >= 0, got -1"):
+        checkpoint.save_policy(tmp_path / "other", state, -1)
+
+
 # --------------------------------------------------------------------------------------------
 # The documented commands still parse (README.md, RESULTS.md, bench/*.sh)
 # --------------------------------------------------------------------------------------------

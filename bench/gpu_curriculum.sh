@@ -4,7 +4,8 @@
 # $FROM (a committed policy directory, e.g. policies/paper-footmap-attention) continues that run
 # (`--resume`: parameters, optimiser, normaliser, iteration count; fresh robots) instead of
 # starting a new one; $ENCODER (e.g. mlp) trains another encoder on the same preset, $ITERATIONS
-# caps a new run's iterations (default: the time limit alone stops it).
+# caps the run's iterations, resumed or new, counted from its start (default: a new run's time
+# limit alone stops it; a resumed one's config.json says).
 # Run from the repo root on the GPU machine with the wheels in .whl/. Logs and the policy go to $OUT.
 [ -z "$JAXLOCO_SETUP" ] && source bench/gpu_setup.sh
 PAPER_S=${PAPER_S:-540}
@@ -16,6 +17,7 @@ mkdir -p runs
 if [ -n "$FROM" ]; then
   rm -rf "runs/$RUN" && cp -r "$FROM" "runs/$RUN"
   start=(--resume)
+  [ -n "$ITERATIONS" ] && start+=(--iterations "$ITERATIONS")
 else
   start=(--preset paper --iterations "${ITERATIONS:-100000}")
 fi

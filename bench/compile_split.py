@@ -12,12 +12,14 @@ cache), for the preset (default ``paper``, ``env.terrain.max_init_level=0``) at 
 6. ``halves in parallel``: rollout and update compiled at once from two threads (XLA releases
    the GIL): what splitting the iteration into two programs would save.
 
-Each row prints tracing + lowering (Python, JAX) and XLA's compile separately. The compile does
+Each row prints tracing + lowering (Python, JAX) and XLA's compile separately; ``--parts`` picks
+rows (the JSON is rewritten after each, so a run cut short keeps what it measured). The compile does
 not depend on the robot count beyond buffer sizes, so the CPU default of 256 robots keeps memory
 small; on the GPU use 4096.
 
     python bench/compile_split.py                            # CPU, 256 robots, about 3 minutes
-    python3 bench/compile_split.py --num-envs 4096 --out $OUT/compile_split.json   # GPU
+    python3 bench/compile_split.py --num-envs 4096 --parts rollout update parallel \
+        --out $OUT/compile_split.json                        # GPU, about a minute
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ from mujoco import mjx
 from jaxloco import training
 from jaxloco.config import PRESETS, apply_overrides
 from jaxloco.ppo import rollout_from_outputs
+
+PARTS = ("mjx.step", "env.step", "rollout", "update", "whole", "parallel")
 
 
 def _timed(rows: list, name: str, fn, *args) -> None:
@@ -53,6 +57,7 @@ def main() -> None:
     p.add_argument("--num-envs", type=int, default=256)
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="extra config overrides (e.g. network.encoder=mlp)")
+    p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
     p.add_argument("--out", type=Path, help="JSON of the rows")
     args = p.parse_args()
 
@@ -86,31 +91,41 @@ def main() -> None:
     action = jax.numpy.zeros((args.num_envs, 12))
     model = training._unwrap(env_arg).model
     rows: list[dict] = []
-    print(f"{jax.devices()[0].device_kind}, {args.preset} preset, {args.num_envs} robots, "
+    device = jax.devices()[0].device_kind
+    print(f"{device}, {args.preset} preset, {args.num_envs} robots, "
           f"encoder {config.network.encoder}", flush=True)
-    _timed(rows, "mjx.step", jax.vmap(lambda d: mjx.step(model, d)), carry.env_state.data)
-    _timed(rows, "env.step", lambda s, a: step_batch(s, a), carry.env_state, action)
-    _timed(rows, "rollout", rollout, env_arg, carry, key)
-    _timed(rows, "update", update, carry.train_state, traj, last.obs, key)
-    _timed(rows, "whole", training._iteration_fn(ppo, config), env_arg, carry, key)
 
-    jax.clear_caches()
-    lowered = [jax.jit(rollout).lower(env_arg, carry, key),
-               jax.jit(update).lower(carry.train_state, traj, last.obs, key)]
-    t0 = time.perf_counter()
-    threads = [threading.Thread(target=low.compile) for low in lowered]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    wall = time.perf_counter() - t0
-    rows.append({"part": "halves in parallel", "trace_lower_s": None, "xla_s": round(wall, 2)})
-    print(f"{'halves in parallel':>20}: XLA {wall:5.1f} s wall (two threads)", flush=True)
-    if args.out:
-        args.out.write_text(json.dumps({
-            "device": jax.devices()[0].device_kind, "preset": args.preset,
-            "num_envs": args.num_envs, "encoder": config.network.encoder, "rows": rows}, indent=1))
+    def save() -> None:
+        if args.out:
+            args.out.write_text(json.dumps({
+                "device": device, "preset": args.preset, "num_envs": args.num_envs,
+                "encoder": config.network.encoder, "rows": rows}, indent=1))
 
+    programs = {
+        "mjx.step": (jax.vmap(lambda d: mjx.step(model, d)), carry.env_state.data),
+        "env.step": (lambda s, a: step_batch(s, a), carry.env_state, action),
+        "rollout": (rollout, env_arg, carry, key),
+        "update": (update, carry.train_state, traj, last.obs, key),
+        "whole": (training._iteration_fn(ppo, config), env_arg, carry, key),
+    }
+    for part in args.parts:
+        if part in programs:
+            _timed(rows, part, *programs[part])
+            save()
+    if "parallel" in args.parts:
+        jax.clear_caches()
+        lowered = [jax.jit(rollout).lower(env_arg, carry, key),
+                   jax.jit(update).lower(carry.train_state, traj, last.obs, key)]
+        t0 = time.perf_counter()
+        threads = [threading.Thread(target=low.compile) for low in lowered]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        wall = time.perf_counter() - t0
+        rows.append({"part": "halves in parallel", "trace_lower_s": None, "xla_s": round(wall, 2)})
+        print(f"{'halves in parallel':>20}: XLA {wall:5.1f} s wall (two threads)", flush=True)
+        save()
 
 if __name__ == "__main__":
     main()

@@ -172,9 +172,10 @@ class NetworkConfig:
         but its patches take ``N x 187 x 400`` floats for the 16-channel layer (7.4 GB at the
         paper's minibatch of 24,576): XLA:CPU's buffers for the paper preset's update at 4096
         robots are 25.0 GB with im2col, 9.4 GB with ``"xla"`` (``memory_analysis``, jax 0.12),
-        so on a CPU with less memory set ``"xla"`` or fewer robots. The ``"xla"`` form pads the output channels to a multiple of 8 with zero weights (the
-        padding is sliced off again), so cuDNN can pick its tensor-core kernels for the paper's
-        57-channel layer; the parameters and the result are unchanged.
+        so on a CPU with less memory set ``"xla"`` or fewer robots. The ``"xla"`` form pads the
+        output channels to a multiple of 8 with zero weights (the padding is sliced off again),
+        so cuDNN can pick its tensor-core kernels for the paper's 57-channel layer; the
+        parameters and the result are unchanged.
       attention_impl: how the single-query attention of the two attention encoders is computed:
         ``"folded"`` (default) or ``"flax"`` (``nn.MultiHeadDotProductAttention``). Same
         parameters (``mha/{query,key,value,out}/{kernel,bias}``, flax's shapes) and the same

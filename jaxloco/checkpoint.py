@@ -388,9 +388,10 @@ def save_policy(
     With ``config.json`` beside it (:func:`jaxloco.config.save_config`) the directory is a run
     that ``restore_train_state``, ``examples/evaluate.py --run`` and ``train(resume=True)`` read.
     A policy directory holds one policy: where ``run_dir`` already has checkpoints, the call
-    raises ``FileExistsError`` unless ``overwrite``, which replaces them all (the new checkpoint
-    is written beside the old ones and swapped in by renames, so an interruption leaves the old
-    policy or the new one, not neither).
+    raises ``FileExistsError`` unless ``overwrite``, which replaces them all: the new checkpoint
+    is written completely in ``run_dir/.save_policy-<ns>/`` first and then swapped in by two
+    renames, so an interruption leaves the old policy in place (or, between the renames, both
+    in that staging directory), never a half-written one.
 
     Args:
       run_dir: the output directory (created).

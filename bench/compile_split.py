@@ -12,7 +12,9 @@ cache), for the preset (default ``paper``, ``env.terrain.max_init_level=0``) at 
 6. ``halves in parallel``: rollout and update compiled at once from two threads (XLA releases
    the GIL): what splitting the iteration into two programs would save.
 
-Each row prints tracing + lowering (Python, JAX) and XLA's compile separately; ``--parts`` picks
+Each row prints tracing + lowering (Python, JAX), XLA's compile and the compiled program's
+temporary buffers (``memory_analysis``, the memory it needs beyond its inputs and outputs);
+``--parts`` picks
 rows (the JSON is rewritten after each, so a run cut short keeps what it measured). The compile does
 not depend on the robot count beyond buffer sizes, so the CPU default of 256 robots keeps memory
 small; on the GPU use 4096.
@@ -45,10 +47,13 @@ def _timed(rows: list, name: str, fn, *args) -> None:
     t0 = time.perf_counter()
     lowered = jax.jit(fn).lower(*args)
     t1 = time.perf_counter()
-    lowered.compile()
+    compiled = lowered.compile()
     t2 = time.perf_counter()
-    rows.append({"part": name, "trace_lower_s": round(t1 - t0, 2), "xla_s": round(t2 - t1, 2)})
-    print(f"{name:>20}: trace + lower {t1 - t0:5.1f} s, XLA {t2 - t1:5.1f} s", flush=True)
+    temp_gb = compiled.memory_analysis().temp_size_in_bytes / 1e9
+    rows.append({"part": name, "trace_lower_s": round(t1 - t0, 2), "xla_s": round(t2 - t1, 2),
+                 "temp_gb": round(temp_gb, 2)})
+    print(f"{name:>20}: trace + lower {t1 - t0:5.1f} s, XLA {t2 - t1:5.1f} s, "
+          f"temporary buffers {temp_gb:.2f} GB", flush=True)
 
 
 def main() -> None:
@@ -103,7 +108,7 @@ def main() -> None:
 
     programs = {
         "mjx.step": (jax.vmap(lambda d: mjx.step(model, d)), carry.env_state.data),
-        "env.step": (lambda s, a: step_batch(s, a), carry.env_state, action),
+        "env.step": (step_batch, carry.env_state, action),
         "rollout": (rollout, env_arg, carry, key),
         "update": (update, carry.train_state, traj, last.obs, key),
         "whole": (training._iteration_fn(ppo, config), env_arg, carry, key),
@@ -126,6 +131,7 @@ def main() -> None:
         rows.append({"part": "halves in parallel", "trace_lower_s": None, "xla_s": round(wall, 2)})
         print(f"{'halves in parallel':>20}: XLA {wall:5.1f} s wall (two threads)", flush=True)
         save()
+
 
 if __name__ == "__main__":
     main()

@@ -24,8 +24,5 @@ fi
 timeout $(( PAPER_S + 40 )) python3 examples/train.py "${start[@]}" --run-dir runs/"$RUN" \
   --set checkpoint_every=50 --set log_every=5 "${args[@]}" --no-progress --time-limit "$PAPER_S" \
   2>&1 | tee -a "$OUT/log"
-# a fresh export: policies/$RUN may be a committed policy (paper-mlp), whose checkpoint of the same
-# step the export would not replace
-rm -rf "policies/$RUN"
 python3 examples/export_policy.py "runs/$RUN" "policies/$RUN" 2>&1 | tee -a "$OUT/log"
 tar czf "$OUT/$RUN.tgz" "policies/$RUN"

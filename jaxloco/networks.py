@@ -171,7 +171,8 @@ class NetworkConfig:
         outside one (measured here, jax 0.10.2); the im2col form runs at full speed in a scan,
         but its patches take ``N x 187 x 400`` floats for the 16-channel layer (7.4 GB at the
         paper's minibatch of 24,576): XLA:CPU's buffers for the paper preset's update at 4096
-        robots are 25.0 GB with im2col, 9.4 GB with ``"xla"`` (``memory_analysis``, jax 0.12),
+        robots are 25.0 GB with im2col, 9.4 GB with ``"xla"`` (``bench/compile_split.py --parts
+        update --num-envs 4096 --set network.conv_impl=...``, jax 0.12),
         so on a CPU with less memory set ``"xla"`` or fewer robots. The ``"xla"`` form pads the
         output channels to a multiple of 8 with zero weights (the padding is sliced off again),
         so cuDNN can pick its tensor-core kernels for the paper's 57-channel layer; the

@@ -288,29 +288,36 @@ def test_resume_truncates_a_partial_last_metrics_line(run, capsys):
     assert _metric_iterations(run) == [0, 1, 2, 3, 4]
 
 
-def test_a_policy_only_checkpoint_resumes_and_loads_without_an_environment(base_run, tmp_path):
+@pytest.fixture
+def policy(base_run, tmp_path):
+    """``(policy_dir, train_state, step, obs)``: base_run's newest state saved as a policy."""
     state, step = checkpoint.restore_train_state(base_run)
-    policy = tmp_path / "policy"
+    policy_dir = tmp_path / "policy"
     obs = ToyEnv().reset(jax.random.PRNGKey(0)).obs
-    checkpoint.save_policy(policy, state, step, obs_example=obs)
-    shutil.copy(base_run / "config.json", policy / "config.json")
+    checkpoint.save_policy(policy_dir, state, step, obs_example=obs)
+    shutil.copy(base_run / "config.json", policy_dir / "config.json")
+    return policy_dir, state, step, obs
+
+
+def _assert_same_params(a, b) -> None:
+    for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params), strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_a_policy_only_checkpoint_resumes_and_loads_without_an_environment(policy):
+    policy, state, _, _ = policy
     loaded, got = checkpoint.restore_train_state(policy)  # from the recorded observation spec
     assert got == 4
-    for a, b in zip(jax.tree.leaves(loaded.params), jax.tree.leaves(state.params), strict=True):
-        np.testing.assert_array_equal(a, b)
+    _assert_same_params(loaded, state)
     result = training.train(toy_config(iterations=5, checkpoint_every=5), policy, resume=True,
                             progress=False, env=ToyEnv())
     assert result.iterations == 5 and int(result.carry.train_state.step) == int(state.step) + 1
 
 
-def test_save_policy_refuses_an_occupied_directory_and_overwrite_replaces_it(base_run, tmp_path):
+def test_save_policy_refuses_an_occupied_directory_and_overwrite_replaces_it(policy, tmp_path):
     # Law: a policy directory holds exactly the policy last saved into it, never an older one
     # beside a newer config (orbax alone skips a step that exists, and one older than the last).
-    state, step = checkpoint.restore_train_state(base_run)
-    policy = tmp_path / "policy"
-    obs = ToyEnv().reset(jax.random.PRNGKey(0)).obs
-    checkpoint.save_policy(policy, state, step, obs_example=obs)
-    shutil.copy(base_run / "config.json", policy / "config.json")
+    policy, state, step, obs = policy
     with pytest.raises(FileExistsError, match=r"run_dir=.*policy.*step\(s\) \[4\].*overwrite"):
         checkpoint.save_policy(policy, state, step, obs_example=obs)
     changed = state._replace(params=jax.tree.map(lambda a: a + 1.0, state.params))
@@ -319,9 +326,7 @@ def test_save_policy_refuses_an_occupied_directory_and_overwrite_replaces_it(bas
         assert checkpoint.checkpoint_steps(policy) == [new_step]
         loaded, got = checkpoint.restore_train_state(policy)
         assert got == new_step
-        for a, b in zip(jax.tree.leaves(loaded.params), jax.tree.leaves(changed.params),
-                        strict=True):
-            np.testing.assert_array_equal(a, b)
+        _assert_same_params(loaded, changed)
     assert sorted(p.name for p in policy.iterdir()) == ["checkpoints", "config.json"]
     with pytest.raises(ValueError, match="step must be >= 0, got -1"):
         checkpoint.save_policy(tmp_path / "other", state, -1)

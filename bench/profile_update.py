@@ -15,8 +15,9 @@ Three parts, all at the paper's batch (4096 x 24 = 98,304 samples, 5 epochs x 4 
    - actor + critic: their two CNNs (same input) as two separate CNNs in one jitted function,
      and fused into one (conv_0 1 -> 32, conv_1 a grouped convolution, 2 groups of 16 -> 64),
      float32 and bfloat16;
-   - the im2col form (``_Conv(impl="im2col")``: patches, then one matrix product), float32 and
-     bfloat16;
+   - the im2col form (``_Conv(impl="im2col")``: patches, then one matrix product) and the
+     banded form (``impl="banded"``: one matrix product per output row against a block-banded
+     matrix of the kernel), float32, bfloat16 and float32 at TF32;
    - the single-query attention as flax's MHA and in the folded form; the policy MLP; one Adam
      step; the epoch's minibatch gather.
 2. **Whole updates** (``ppo.update``, jitted) for the variants named in ``--variants``
@@ -75,6 +76,13 @@ VARIANTS = {
     "im2col_tf32": dict(attention_impl="folded", conv_impl="im2col",
                         matmul_precision="tensorfloat32"),
     "im2col_bf16": dict(attention_impl="folded", conv_impl="im2col", compute_dtype="bfloat16"),
+    # the convolutions as one banded matrix product per output row (the ``kh`` input rows
+    # under it times a block-banded ``(5 x 11 x cin, 11 x cout)`` matrix of the kernel): 2.2x
+    # the convolution's multiply-adds, in one large dense product instead of cuDNN's kernels
+    "banded_f32": dict(attention_impl="folded", conv_impl="banded"),
+    "banded_tf32": dict(attention_impl="folded", conv_impl="banded",
+                        matmul_precision="tensorfloat32"),
+    "banded_bf16": dict(attention_impl="folded", conv_impl="banded", compute_dtype="bfloat16"),
     # the AME baseline (no foot map), as it was and as it is now
     "attention_flax_f32": dict(encoder="attention", attention_impl="flax"),
     "attention_folded_f32": dict(encoder="attention", attention_impl="folded"),
@@ -167,16 +175,20 @@ def _cnn_rows(key, n: int) -> list[tuple[str, object]]:
         rows.append((f"actor+critic fused: cnn 1->32 -> grouped(2) 32->2x64 lax.conv {name}",
                      lambda dtype=dtype: (_cnn(dtype, groups=2),
                                           (w(5, 5, 1, 32), w(5, 5, 16, 128)), (x,))))
-    for dtype in (f32, bf16):
-        rows.append((f"cnn 1->16->57 im2col (_Conv: patches + one matmul) "
-                     f"{jnp.dtype(dtype).name}", lambda dtype=dtype: _im2col_cnn(key, x, dtype)))
+    for impl, what in (("im2col", "patches + one matmul"),
+                       ("banded", "one banded matmul per output row")):
+        for dtype in (f32, bf16):
+            rows.append((f"cnn 1->16->57 {impl} (_Conv: {what}) {jnp.dtype(dtype).name}",
+                         lambda dtype=dtype, impl=impl: _conv_cnn(key, x, dtype, impl)))
+        rows.append((f"cnn 1->16->57 {impl} (_Conv: {what}) float32 precision=HIGH (TF32)",
+                     lambda impl=impl: _conv_cnn(key, x, f32, impl, jax.lax.Precision.HIGH)))
     return rows
 
 
-def _im2col_cnn(key, x, dtype):
-    """``(loss, params, (x,))`` of the encoder's two ``_Conv`` layers in their im2col form."""
-    c0 = networks._Conv(16, (5, 5), impl="im2col", dtype=dtype)
-    c1 = networks._Conv(57, (5, 5), impl="im2col", dtype=dtype)
+def _conv_cnn(key, x, dtype, impl: str, precision=None):
+    """``(loss, params, (x,))`` of the encoder's two ``_Conv`` layers in the ``impl`` form."""
+    c0 = networks._Conv(16, (5, 5), impl=impl, dtype=dtype, precision=precision)
+    c1 = networks._Conv(57, (5, 5), impl=impl, dtype=dtype, precision=precision)
     params = (c0.init(key, x[:1]), c1.init(key, jnp.zeros((1, *SCAN_SHAPE, 16))))
 
     def loss(p, x):

@@ -63,7 +63,9 @@ after the last CNN layer, the query projection or the attention output; xyz ente
 raw (m) and the foot map as the environment gives it (peak ``w`` = 10).
 
 Convolutions: ``conv_impl="auto"`` computes them as im2col + one matrix product on the CPU
-backend and with XLA's convolution elsewhere (same parameters, same results to float rounding).
+backend and with XLA's convolution elsewhere (same parameters, same results to float rounding);
+``"banded"`` is a third form, one product per output row with a block-banded matrix of the
+kernel.
 XLA:CPU runs convolution gradients inside a ``lax.scan`` (PPO's minibatch loop) 30-300x slower
 than outside one (measured here with jax 0.10.2); the im2col form keeps full speed there.
 
@@ -124,7 +126,7 @@ Encoder = Literal["footmap_attention", "attention", "cnn", "mlp", "transformer",
 """An encoder name (``NetworkConfig.encoder``)."""
 Activation = Literal["elu", "relu", "tanh"]
 """A hidden-layer activation (``NetworkConfig.activation``)."""
-ConvImpl = Literal["auto", "xla", "im2col"]
+ConvImpl = Literal["auto", "xla", "im2col", "banded"]
 """How the heightmap convolutions are computed (``NetworkConfig.conv_impl``)."""
 AttentionImpl = Literal["folded", "flax"]
 """How the single-query attention is computed (``NetworkConfig.attention_impl``)."""
@@ -165,18 +167,23 @@ class NetworkConfig:
       transformer_layers, transformer_heads, transformer_mlp_ratio: the LocoFormer-style encoder.
       policy_head_scale: scale of the policy output layer's initial weights.
       conv_impl: how the convolutions are computed: ``"xla"`` (``lax.conv_general_dilated``),
-        ``"im2col"`` (patches, then one matrix product) or ``"auto"`` (im2col on the CPU
-        backend, xla elsewhere). Same parameters and results either way. XLA:CPU runs
-        convolution gradients inside a ``lax.scan`` (PPO's minibatch loop) 30-300x slower than
-        outside one (measured here, jax 0.10.2); the im2col form runs at full speed in a scan,
-        but its patches take ``N x 187 x 400`` floats for the 16-channel layer (7.4 GB at the
-        paper's minibatch of 24,576): XLA:CPU's buffers for the paper preset's update at 4096
-        robots are 25.0 GB with im2col, 9.4 GB with ``"xla"`` (``bench/compile_split.py --parts
-        update --num-envs 4096 --set network.conv_impl=...``, jax 0.12),
-        so on a CPU with less memory set ``"xla"`` or fewer robots. The ``"xla"`` form pads the
-        output channels to a multiple of 8 with zero weights (the padding is sliced off again),
-        so cuDNN can pick its tensor-core kernels for the paper's 57-channel layer; the
-        parameters and the result are unchanged.
+        ``"im2col"`` (patches, then one matrix product), ``"banded"`` (below) or ``"auto"``
+        (im2col on the CPU backend, xla elsewhere). Same parameters and results either way.
+        XLA:CPU runs convolution gradients inside a ``lax.scan`` (PPO's minibatch loop) 30-300x
+        slower than outside one (measured here, jax 0.10.2); the im2col form runs at full speed
+        in a scan, but its patches take ``N x 187 x 400`` floats for the 16-channel layer (7.4
+        GB at the paper's minibatch of 24,576): XLA:CPU's buffers for the paper preset's update
+        at 4096 robots are 25.0 GB with im2col, 12.8 GB banded, 9.4 GB with ``"xla"``
+        (``bench/compile_split.py --parts update --num-envs 4096 --set
+        network.conv_impl=...``), so on a CPU with less memory set ``"banded"``, ``"xla"`` or
+        fewer robots. ``"banded"`` computes each output row as one matrix product: the ``kh``
+        input rows under it, flattened (``5 x 11 x cin``), times a block-banded ``(5 x 11 x
+        cin, 11 x cout)`` matrix built from the kernel (zero where a tap falls outside the row:
+        the SAME padding). That is 2.2x the convolution's multiply-adds on the paper's grid, in
+        one large dense product (tensor-core friendly, where cuDNN's kernels for a 17 x 11 grid
+        of 16 channels are not). The ``"xla"`` form pads the output channels to a multiple of 8
+        with zero weights (the padding is sliced off again), so cuDNN can pick its tensor-core
+        kernels for the paper's 57-channel layer; the parameters and the result are unchanged.
       attention_impl: how the single-query attention of the two attention encoders is computed:
         ``"folded"`` (default) or ``"flax"`` (``nn.MultiHeadDotProductAttention``). Same
         parameters (``mha/{query,key,value,out}/{kernel,bias}``, flax's shapes) and the same
@@ -189,7 +196,7 @@ class NetworkConfig:
         products accumulate in float32 on GPUs; the encoder output is cast back to float32).
         The MLPs, the action distribution and the losses always run in float32.
       matmul_precision: the ``precision=`` of the heightmap encoders' convolutions (all
-        encoders, both ``conv_impl`` forms) and of the attention encoders' attention products
+        encoders, every ``conv_impl`` form) and of the attention encoders' attention products
         (both ``attention_impl`` forms): ``"default"`` (``None``: XLA's default, which on
         recent NVIDIA GPUs may already round float32 inputs to TensorFloat-32),
         ``"tensorfloat32"`` (``lax.Precision.HIGH``: TF32 inputs with float32 accumulation on
@@ -311,6 +318,8 @@ class _Conv(nn.Module):
             return (y[..., : self.features] if pad else y) + bias
         (oh, lo_h, hi_h), (ow, lo_w, hi_w) = (_same_pads(x.shape[1], kh, s),
                                                _same_pads(x.shape[2], kw, s))
+        if impl == "banded":
+            return _banded_conv(x, kernel, s, (oh, lo_h, hi_h), (ow, lo_w), self.precision) + bias
         xp = jnp.pad(x, ((0, 0), (lo_h, hi_h), (lo_w, hi_w), (0, 0)))
         cols = jnp.concatenate(
             [xp[:, i : i + (oh - 1) * s + 1 : s, j : j + (ow - 1) * s + 1 : s, :]
@@ -319,6 +328,36 @@ class _Conv(nn.Module):
         )  # (N, oh, ow, kh * kw * cin), ordered like kernel.reshape(-1, features)
         w = kernel.reshape(kh * kw * cin, self.features)
         return jnp.matmul(cols, w, precision=self.precision) + bias
+
+
+def _banded_kernel(kernel: jnp.ndarray, w_in: int, w_out: int, stride: int,
+                   lo: int) -> jnp.ndarray:
+    """The ``(kh * w_in * cin, w_out * cout)`` matrix that applies ``kernel (kh, kw, cin,
+    cout)`` to ``kh`` stacked input rows of ``w_in`` cells (SAME zero padding ``lo`` on the
+    left, ``stride`` along the row): block ``(i, x', x)`` is ``kernel[i, x' - x * stride + lo]``
+    where that tap exists, zero elsewhere."""
+    kh, kw, cin, cout = kernel.shape
+    tap = jnp.arange(w_in)[:, None] - (jnp.arange(w_out) * stride - lo)[None, :]  # (w_in, w_out)
+    valid = (tap >= 0) & (tap < kw)
+    blocks = kernel[:, jnp.clip(tap, 0, kw - 1)]  # (kh, w_in, w_out, cin, cout)
+    blocks = jnp.where(valid[None, :, :, None, None], blocks, jnp.zeros((), kernel.dtype))
+    return blocks.transpose(0, 1, 3, 2, 4).reshape(kh * w_in * cin, w_out * cout)
+
+
+def _banded_conv(x, kernel, stride, rows, cols, precision):
+    """A SAME convolution as one matrix product per output row: the ``kh`` input rows under
+    it, flattened (``kh * W * cin``), times :func:`_banded_kernel` (``W' * cout`` outputs).
+    ``rows``: ``(H', low pad, high pad)``; ``cols``: ``(W', low pad)``. No bias."""
+    n, _, w_in, cin = x.shape
+    kh, _, _, cout = kernel.shape
+    oh, lo_h, hi_h = rows
+    ow, lo_w = cols
+    xp = jnp.pad(x, ((0, 0), (lo_h, hi_h), (0, 0), (0, 0))).reshape(n, -1, w_in * cin)
+    stacked = jnp.concatenate(
+        [xp[:, i : i + (oh - 1) * stride + 1 : stride] for i in range(kh)], axis=-1
+    )  # (N, H', kh * W * cin)
+    y = jnp.matmul(stacked, _banded_kernel(kernel, w_in, ow, stride, lo_w), precision=precision)
+    return y.reshape(n, oh, ow, cout)
 
 
 def _dense_general_init(shape: tuple[int, ...], n_in: int):

@@ -71,13 +71,35 @@ def test_initial_policy_is_unit_gaussian_around_a_small_mean(encoder):
 
 @pytest.mark.parametrize("encoder", ["footmap_attention", "cnn", "transformer"])
 def test_convolution_implementations_agree(encoder):
-    # im2col (the CPU default) and XLA's convolution share parameters and give the same result;
-    # the three encoders cover 5x5 stride 1, 5x5 stride 2 and 3x3 stride 2.
+    # im2col (the CPU default), the banded form and XLA's convolution share parameters and give
+    # the same result; the three encoders cover 5x5 stride 1, 5x5 stride 2 and 3x3 stride 2.
     obs = _obs((2, 3))
-    _, params, apply = _built(encoder, conv_impl="im2col")
-    _, _, apply_xla = _built(encoder, conv_impl="xla")
-    for a, b in zip(apply(params, obs), apply_xla(params, obs), strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+    _, params, apply_xla = _built(encoder, conv_impl="xla")
+    for impl in ("im2col", "banded"):
+        _, _, apply = _built(encoder, conv_impl=impl)
+        for a, b in zip(apply(params, obs), apply_xla(params, obs), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5, err_msg=impl)
+
+
+@given(h=st.integers(1, 9), w=st.integers(1, 9), cin=st.integers(1, 3), cout=st.integers(1, 4),
+       k=st.sampled_from([1, 3, 5]), stride=st.integers(1, 3), seed=st.integers(0, 2**16))
+def test_banded_convolution_is_xlas_convolution(h, w, cin, cout, k, stride, seed):
+    # law: the banded form (one product per output row with a block-banded matrix of the kernel)
+    # is the SAME convolution: value and gradients equal lax.conv's to float rounding, for any
+    # grid, channels, kernel size and stride (including kernels wider than the grid).
+    x = jnp.asarray(np.random.default_rng(seed).normal(size=(2, h, w, cin)), jnp.float32)
+    convs = {impl: networks._Conv(cout, (k, k), stride, impl=impl) for impl in ("xla", "banded")}
+    params = convs["xla"].init(jax.random.key(seed), x)
+
+    def value_and_grads(impl):
+        f = lambda p, x: jnp.sum(jnp.sin(convs[impl].apply(p, x)))
+        return convs[impl].apply(params, x), jax.grad(f, argnums=(0, 1))(params, x)
+
+    (y_ref, g_ref), (y, g) = value_and_grads("xla"), value_and_grads("banded")
+    assert y.shape == y_ref.shape
+    np.testing.assert_allclose(y, y_ref, rtol=1e-5, atol=1e-5)
+    for a, b in zip(jax.tree.leaves(g), jax.tree.leaves(g_ref), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4)
 
 
 def test_foot_map_moves_only_the_footmap_encoder():
@@ -330,7 +352,8 @@ def test_matmul_precision_keeps_the_parameter_tree(encoder, precision):
     assert jax.tree.leaves(params) == jax.tree.leaves(ref)  # ShapeDtypeStructs
 
 
-@pytest.mark.parametrize(("conv_impl", "attention_impl"), [("im2col", "folded"), ("xla", "flax")])
+@pytest.mark.parametrize(("conv_impl", "attention_impl"),
+                         [("im2col", "folded"), ("xla", "flax"), ("banded", "folded")])
 @pytest.mark.parametrize("precision", get_args(networks.MatmulPrecision))
 def test_matmul_precision_reaches_every_encoder_product(precision, conv_impl, attention_impl):
     # law: each attention encoder's 2 convolutions and 6 attention products (folded: 6 einsums;

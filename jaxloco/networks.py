@@ -337,11 +337,15 @@ def _banded_kernel(kernel: jnp.ndarray, w_in: int, w_out: int, stride: int,
     left, ``stride`` along the row): block ``(i, x', x)`` is ``kernel[i, x' - x * stride + lo]``
     where that tap exists, zero elsewhere."""
     kh, kw, cin, cout = kernel.shape
-    tap = jnp.arange(w_in)[:, None] - (jnp.arange(w_out) * stride - lo)[None, :]  # (w_in, w_out)
-    valid = (tap >= 0) & (tap < kw)
-    blocks = kernel[:, jnp.clip(tap, 0, kw - 1)]  # (kh, w_in, w_out, cin, cout)
-    blocks = jnp.where(valid[None, :, :, None, None], blocks, jnp.zeros((), kernel.dtype))
-    return blocks.transpose(0, 1, 3, 2, 4).reshape(kh * w_in * cin, w_out * cout)
+    zero = jnp.zeros((kh, cin, cout), kernel.dtype)
+    # static slices (the taps are known at trace time): the gradient is sums of slices, exact
+    # and deterministic (a gather's would be a scatter-add, with atomics on GPUs)
+    blocks = jnp.stack([
+        jnp.stack([kernel[:, a - (b * stride - lo)] if 0 <= a - (b * stride - lo) < kw else zero
+                   for b in range(w_out)], axis=-2)  # (kh, cin, w_out, cout)
+        for a in range(w_in)
+    ], axis=1)  # (kh, w_in, cin, w_out, cout)
+    return blocks.reshape(kh * w_in * cin, w_out * cout)
 
 
 def _banded_conv(x, kernel, stride, rows, cols, precision):

@@ -293,6 +293,21 @@ def test_folded_attention_has_flax_mhas_parameters_and_gradients(encoder):
         assert _rel(g, r) < 1e-5, (jax.tree_util.keystr(path[0]), _rel(g, r))
 
 
+def test_banded_convolutions_give_the_losses_and_gradients_of_im2col():
+    # law: the banded form computes the paper encoder's function with the same parameters: the
+    # PPO loss and every gradient leaf within 1e-5 relative of the im2col form (float32).
+    obs = _obs((16,), seed=9)
+    ref_loss, ref_grads = _ppo_loss_and_grads("footmap_attention", obs, conv_impl="im2col")
+    loss, grads = _ppo_loss_and_grads("footmap_attention", obs, conv_impl="banded")
+    assert abs(float(loss - ref_loss)) <= 1e-5 * abs(float(ref_loss))
+    for path, g, r in zip(jax.tree_util.tree_leaves_with_path(grads),
+                          jax.tree.leaves(grads), jax.tree.leaves(ref_grads), strict=True):
+        if float(jnp.max(jnp.abs(r))) < 1e-6:  # the key bias: no gradient in either form
+            assert float(jnp.max(jnp.abs(g))) < 1e-6
+            continue
+        assert _rel(g, r) < 1e-5, (jax.tree_util.keystr(path[0]), _rel(g, r))
+
+
 def test_bfloat16_encoders_stay_within_bfloat16_rounding_of_float32():
     # bfloat16 has an 8-bit mantissa (relative rounding 2^-8 = 0.4 %): the loss within 1 %, the
     # whole gradient within 5 % of the float32 reference (norm-wise).

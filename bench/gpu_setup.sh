@@ -21,3 +21,12 @@ iterations_done() {
     .read().splitlines()[-1])['iteration'] + 1)" "$1"
 }
 export -f iterations_done
+# ours_sets UPDATES_JSON: the `--set` overrides of the fastest float32/TF32 update variant that
+# file measured (bench/pick_variant.py; empty: the defaults), its choice logged to $OUT/log
+ours_sets() {
+  local sets
+  sets=$(python3 bench/pick_variant.py "$1" 2> >(tee -a "$OUT/log" >&2))
+  echo "ours trains with: ${sets:-the defaults}" | tee -a "$OUT/log" >&2
+  echo "$sets"
+}
+export -f ours_sets

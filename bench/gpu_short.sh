@@ -9,8 +9,7 @@ source bench/gpu_setup.sh
 UPDATES_S=${UPDATES_S:-90} COMPONENTS_S=0 \
   VARIANTS=${VARIANTS:-folded_f32 banded_tf32 banded_f32 banded_bf16 folded_tf32} \
   bash bench/gpu_profile.sh
-OURS_SETS=$(python3 bench/pick_variant.py "$OUT/updates.json" 2> >(tee -a "$OUT/log" >&2))
-echo "ours trains with: ${OURS_SETS:-the defaults}" | tee -a "$OUT/log"
+OURS_SETS=$(ours_sets "$OUT/updates.json")
 FROM=${FROM:-policies/paper-footmap-attention} RUN=paper PAPER_S=${OURS_S:-150} \
   SETS="env.terrain.max_init_level=0 $OURS_SETS" bash bench/gpu_curriculum.sh
 exit 0

@@ -18,13 +18,12 @@ import sys
 
 def pick(result: dict) -> tuple[str, dict, float] | None:
     """``(variant, overrides, update s)`` of the fastest float32 variant in ``result``."""
-    rows = [r for r in result.get("updates", [])
-            if "error" not in r and r.get("overrides", {}).get("compute_dtype",
-                                                                "float32") == "float32"]
-    if not rows:
-        return None
-    best = min(rows, key=lambda r: r["update_s"])
-    return best["variant"], best["overrides"], best["update_s"]
+    def float32(row: dict) -> bool:
+        return row["overrides"].get("compute_dtype", "float32") == "float32"
+
+    rows = [r for r in result.get("updates", []) if "error" not in r and float32(r)]
+    best = min(rows, key=lambda r: r["update_s"], default=None)
+    return None if best is None else (best["variant"], best["overrides"], best["update_s"])
 
 
 def main(argv: list[str]) -> int:

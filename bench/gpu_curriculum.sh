@@ -2,7 +2,8 @@
 # One device command: the paper preset (footmap-attention encoder, six-terrain curriculum) for one
 # wall-clock-limited run, then an export of its policy. Extra `--set` overrides come from $SETS.
 # $FROM (a committed policy directory, e.g. policies/paper-footmap-attention) continues that run
-# (`--resume`: parameters, optimiser, normaliser, iteration count; fresh robots) instead of
+# (`--resume`: parameters, optimiser, normaliser, iteration count; fresh robots on the saved
+# curriculum's tiles where the export recorded them) instead of
 # starting a new one; $ENCODER (e.g. mlp) trains another encoder on the same preset, $ITERATIONS
 # caps the run's iterations, resumed or new, counted from its start (default: a new run's time
 # limit alone stops it; a resumed one's config.json says).

@@ -43,8 +43,12 @@ def export(run_dir: Path, out_dir: Path, step: int | None = None) -> int:
     for name in ("config.json", "metrics.jsonl", "learning_curve.png"):
         if (run_dir / name).exists():
             shutil.copy(run_dir / name, out_dir / name)
+    meta = {"exported_from": str(run_dir)}
+    curriculum = checkpoint.read_meta(run_dir, got).get("curriculum")
+    if curriculum:  # each robot's tile, so that a resumed run goes on from the levels reached
+        meta["curriculum"] = curriculum
     checkpoint.save_policy(out_dir, state, got, obs_example=obs,  # replaces an earlier export,
-                           meta={"exported_from": str(run_dir)}, overwrite=True)  # as the config
+                           meta=meta, overwrite=True)  # as the config
     return got
 
 

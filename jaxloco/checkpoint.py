@@ -47,6 +47,7 @@ __all__ = [
     "restore_carry",
     "save_policy",
     "restore_train_state",
+    "read_meta",
 ]
 
 
@@ -281,6 +282,30 @@ def _read_meta(manager, step: int) -> dict:
     if not isinstance(meta, dict):
         raise ValueError(f"its meta item is a {type(meta).__name__}, not a JSON object")
     return dict(meta)
+
+
+def read_meta(run_dir: str | Path, step: int) -> dict:
+    """The JSON meta item of checkpoint ``step`` of ``run_dir`` (iteration, observation layout,
+    and where training saved it, ``"curriculum"``: each robot's terrain type and level).
+
+    Args:
+      run_dir: a run or policy directory.
+      step: one of :func:`checkpoint_steps`.
+
+    Returns:
+      The meta as a dict.
+
+    Raises:
+      CheckpointError: there is no such checkpoint, or its meta cannot be read.
+    """
+    manager = checkpoint_manager(run_dir, read_only=True)
+    if int(step) not in checkpoint_steps(run_dir):
+        raise CheckpointError(f"read_meta: {Path(run_dir) / 'checkpoints'} has no checkpoint "
+                              f"{step}; it has {checkpoint_steps(run_dir)}")
+    try:
+        return _read_meta(manager, int(step))
+    except Exception as e:  # orbax raises many kinds for a damaged item
+        raise CheckpointError(f"read_meta: checkpoint {step} of {run_dir}: {_why(e)}") from None
 
 
 def _candidates(manager, run_dir: Path, step: int | None) -> list[int]:

@@ -121,6 +121,7 @@ __all__ = [
     "make_stage_ppo",
     "stage_env",
     "init_carry",
+    "curriculum_of",
     "make_train_iteration",
     "flatten_metrics",
     "train",
@@ -273,11 +274,15 @@ def _as_argument(env):
     return _Opaque(env)
 
 
-def _init_fn(ppo: PPO, config: TrainConfig) -> Callable[[Any, jax.Array], TrainCarry]:
-    def init(env, key: jax.Array) -> TrainCarry:
+def _init_fn(ppo: PPO, config: TrainConfig) -> Callable[..., TrainCarry]:
+    def init(env, key: jax.Array, tiles=None) -> TrainCarry:
         env = _unwrap(env)
         k_net, k_env = jax.random.split(key)
-        env_state = jax.vmap(env.reset)(jax.random.split(k_env, config.num_envs))
+        keys = jax.random.split(k_env, config.num_envs)
+        if tiles is None:
+            env_state = jax.vmap(env.reset)(keys)
+        else:  # the curriculum as saved: each robot on its terrain type and level
+            env_state = jax.vmap(env.reset_at)(keys, tiles[0], tiles[1])
         if config.random_episode_start and hasattr(env, "random_episode_start"):
             env_state = env.random_episode_start(jax.random.fold_in(k_env, 1), env_state)
         obs_example = jax.tree.map(lambda x: x[0], env_state.obs)
@@ -291,7 +296,14 @@ def _init_fn(ppo: PPO, config: TrainConfig) -> Callable[[Any, jax.Array], TrainC
     return init
 
 
-def init_carry(env, ppo: PPO, config: TrainConfig, key: jax.Array, mesh: Mesh | None = None):
+def init_carry(
+    env,
+    ppo: PPO,
+    config: TrainConfig,
+    key: jax.Array,
+    mesh: Mesh | None = None,
+    tiles: tuple[np.ndarray, np.ndarray] | None = None,
+):
     """The first carry: network initialised, every robot reset, placed on ``mesh``.
 
     Created inside ``jit`` with the carry's output sharding, so each device (each process, in a
@@ -303,17 +315,71 @@ def init_carry(env, ppo: PPO, config: TrainConfig, key: jax.Array, mesh: Mesh | 
       config: supplies ``num_envs``.
       key: PRNG key (``jax.random.PRNGKey``).
       mesh: device mesh (default :func:`make_mesh`).
+      tiles: ``(terrain_type, terrain_level)``, int ``(B,)`` each: start robot ``i`` on that tile
+        (the curriculum a resumed run had, :func:`curriculum_of`); ``None``: ``env.reset``'s
+        draw (levels ``0..max_init_level``).
 
     Returns:
       A :class:`TrainCarry` with ``B = config.num_envs`` robots.
+
+    Raises:
+      ValueError: ``tiles`` are not two ``(B,)`` arrays.
     """
     mesh = make_mesh() if mesh is None else mesh
     _check_devices(config, mesh)
     init = _init_fn(ppo, config)
     env = _as_argument(env)
-    shardings = carry_sharding(jax.eval_shape(init, env, key), mesh)
     replicated = NamedSharding(mesh, P())
-    return jax.jit(init, in_shardings=(replicated, replicated), out_shardings=shardings)(env, key)
+    if tiles is None:
+        shardings = carry_sharding(jax.eval_shape(init, env, key), mesh)
+        return jax.jit(init, in_shardings=(replicated, replicated),
+                       out_shardings=shardings)(env, key)
+    tiles = tuple(np.asarray(t, np.int32) for t in tiles)
+    if len(tiles) != 2 or any(t.shape != (config.num_envs,) for t in tiles):
+        raise ValueError(f"init_carry: argument 'tiles' must be two ({config.num_envs},) int "
+                         f"arrays (terrain type, level); got shapes {[t.shape for t in tiles]}")
+    shardings = carry_sharding(jax.eval_shape(init, env, key, tiles), mesh)
+    return jax.jit(init, in_shardings=(replicated, replicated, replicated),
+                   out_shardings=shardings)(env, key, tiles)
+
+
+def curriculum_of(carry: TrainCarry) -> dict[str, list[int]] | None:
+    """Every robot's terrain type and level, as JSON (what a resumed run starts its robots on).
+
+    A checkpoint's meta and an exported policy keep this (2 x ``B`` ints), so that a run resumed
+    without its robots (a policy-only checkpoint) goes on from the levels it had reached rather
+    than from ``0..max_init_level`` again.
+
+    Args:
+      carry: a :class:`TrainCarry`.
+
+    Returns:
+      ``{"terrain_type": [B ints], "terrain_level": [B ints]}``, or ``None`` for an
+      environment state without tiles or robots not all on this process (multi-host).
+    """
+    state = carry.env_state
+    tiles = [getattr(state, name, None) for name in ("terrain_type", "terrain_level")]
+    if any(t is None or not getattr(t, "is_fully_addressable", True) for t in tiles):
+        return None  # an environment without a curriculum, or robots on other processes
+    return {"terrain_type": np.asarray(state.terrain_type).astype(int).tolist(),
+            "terrain_level": np.asarray(state.terrain_level).astype(int).tolist()}
+
+
+def _saved_tiles(meta: dict, config: TrainConfig, num_types: int, num_levels: int):
+    """The ``tiles`` of :func:`init_carry` from a checkpoint's meta, or ``None`` (none saved, or
+    for another number of robots or another grid)."""
+    saved = (meta or {}).get("curriculum")
+    if not saved:
+        return None
+    types = np.asarray(saved.get("terrain_type", []), np.int64)
+    levels = np.asarray(saved.get("terrain_level", []), np.int64)
+    n = config.num_envs
+    if types.shape != (n,) or levels.shape != (n,):
+        return None
+    if not (np.all((types >= 0) & (types < num_types)) and
+            np.all((levels >= 0) & (levels < num_levels))):
+        return None
+    return types.astype(np.int32), levels.astype(np.int32)
 
 
 def flatten_metrics(metrics: Any, prefix: str = "env") -> dict[str, jnp.ndarray]:
@@ -716,7 +782,9 @@ def train(
       resume: continue from the newest intact checkpoint in ``run_dir`` (train state,
         environment states, episode statistics and iteration count; iteration keys are
         ``fold_in(PRNGKey(seed), i)``, so the continuation equals an uninterrupted run). Starts
-        fresh if there is none. A policy-only checkpoint (no robots) resumes with fresh robots.
+        fresh if there is none. A policy-only checkpoint (no robots) resumes with fresh robots,
+        each on the terrain tile it had (the meta's ``"curriculum"``, :func:`curriculum_of`,
+        where it has one for ``num_envs`` robots; else levels ``0..max_init_level``).
       progress: show a tqdm progress bar (else print a line every ``log_every`` iterations).
       env: an environment to use instead of :func:`make_env` (tests use a tiny one).
       mesh: device mesh (default :func:`make_mesh` over all devices).
@@ -769,7 +837,7 @@ def train(
 
     start = 0
     if resume and steps:
-        ts, robots, start, _ = restore_carry(
+        ts, robots, start, meta = restore_carry(
             run_dir, abstract, shardings, resume_from,
             on_skip=lambda d, s, why: _say(lead, f"skipped checkpoint {s} of {d}: {why}"))
         changes = _resume_changes(saved_config, config, robots is not None, start, run_dir)
@@ -785,10 +853,18 @@ def train(
         else:
             # a policy-only checkpoint (parameters, optimiser, normaliser; what a committed run
             # keeps): fresh robots, the training state as saved
-            carry = init_carry(stage_env(env, config, _stage_of(config, start)), ppos[1], config,
-                               jax.random.fold_in(run_key, start), mesh)._replace(train_state=ts)
+            # keep the curriculum (each robot's tile) where the checkpoint recorded it
+            fresh_env = stage_env(env, config, _stage_of(config, start))
+            tiles = None
+            if hasattr(fresh_env, "reset_at") and hasattr(fresh_env, "_num_types"):
+                tiles = _saved_tiles(meta, config, fresh_env._num_types, fresh_env._num_levels)
+            carry = init_carry(fresh_env, ppos[1], config, jax.random.fold_in(run_key, start),
+                               mesh, tiles=tiles)._replace(train_state=ts)
+            where = ("on the curriculum's saved levels, mean "
+                     f"{float(np.mean(tiles[1])):.2f}" if tiles is not None else
+                     f"on levels 0..{config.env.terrain.max_init_level}")
             _say(lead, f"resumed {run_dir} from the policy-only checkpoint {start} "
-                       f"(training state restored, robots reset)")
+                       f"(training state restored, robots reset {where})")
         newer = [s for s in steps if s > start]
         if newer:
             _move_aside(run_dir, newer, f"resuming from {start}", lead)
@@ -801,7 +877,11 @@ def train(
     manager = checkpoint_manager(run_dir, keep=config.keep_checkpoints)
 
     def save(step: int, c: TrainCarry) -> None:
-        save_carry(manager, step, c, {"iteration": step, "observation": obs_spec})
+        meta = {"iteration": step, "observation": obs_spec}
+        curriculum = curriculum_of(c)
+        if curriculum is not None:
+            meta["curriculum"] = curriculum
+        save_carry(manager, step, c, meta)
 
     compile_s = 0.0
     compiled: dict[int, Any] = {}

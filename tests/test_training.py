@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from flax import struct
 
-from jaxloco import training
+from jaxloco import checkpoint, training
 from jaxloco.networks import NetworkConfig
 from jaxloco.observation import Observation
 from jaxloco.ppo import PPOConfig
@@ -362,3 +362,38 @@ def test_smoke_real_env_one_iteration(tmp_path):
     assert np.isfinite(h["ppo/total_loss"]) and np.isfinite(h["reward/total"])
     assert "reward/stability" in h and "env/terrain_level" in h and "env/power" in h
     assert training.checkpoint_manager(tmp_path / "run", read_only=True).latest_step() == 1
+    # the checkpoint records the curriculum: each robot's tile as the carry holds it
+    saved = checkpoint.read_meta(tmp_path / "run", 1)["curriculum"]
+    state = result.carry.env_state
+    assert saved == {"terrain_type": np.asarray(state.terrain_type).tolist(),
+                     "terrain_level": np.asarray(state.terrain_level).tolist()}
+
+
+def test_init_carry_starts_each_robot_on_its_saved_tile():
+    # Law: fresh robots given tiles stand on exactly those tiles (a resumed run's curriculum
+    # goes on from the levels it reached), and tiles of another size or grid are not used.
+    from jaxloco import terrain
+    from jaxloco.env import EnvConfig
+
+    cfg = training.TrainConfig(
+        num_envs=4, rollout_steps=2, iterations=1, env=EnvConfig(terrain=terrain.TEST),
+        network=NetworkConfig(encoder="mlp", policy_hidden=(16,), critic_hidden=(16,)),
+    )
+    env = training.make_env(cfg)
+    ppo = training.make_stage_ppo(cfg)
+    types, levels = np.array([5, 0, 3, 2]), np.array([2, 0, 1, 2])
+    carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0), tiles=(types, levels))
+    np.testing.assert_array_equal(carry.env_state.terrain_type, types)
+    np.testing.assert_array_equal(carry.env_state.terrain_level, levels)
+    assert training.curriculum_of(carry) == {"terrain_type": types.tolist(),
+                                             "terrain_level": levels.tolist()}
+    with pytest.raises(ValueError, match=r"'tiles' must be two \(4,\) int arrays"):
+        training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0), tiles=(types[:3], levels[:3]))
+    good = {"curriculum": {"terrain_type": types.tolist(), "terrain_level": levels.tolist()}}
+    got = training._saved_tiles(good, cfg, num_types=6, num_levels=3)
+    np.testing.assert_array_equal(got[0], types)
+    np.testing.assert_array_equal(got[1], levels)
+    for meta in ({}, {"curriculum": {"terrain_type": [0], "terrain_level": [0]}},
+                 {"curriculum": {"terrain_type": types.tolist(), "terrain_level": [0, 0, 0, 3]}}):
+        assert training._saved_tiles(meta, cfg, num_types=6, num_levels=3) is None
+    assert training.curriculum_of(carry._replace(env_state=object())) is None

@@ -852,8 +852,8 @@ def train(
             _say(lead, f"resumed {run_dir} from checkpoint {start}")
         else:
             # a policy-only checkpoint (parameters, optimiser, normaliser; what a committed run
-            # keeps): fresh robots, the training state as saved
-            # keep the curriculum (each robot's tile) where the checkpoint recorded it
+            # keeps): the training state as saved, fresh robots, each on the tile it had where
+            # the checkpoint recorded the curriculum
             fresh_env = stage_env(env, config, _stage_of(config, start))
             tiles = None
             if hasattr(fresh_env, "reset_at") and hasattr(fresh_env, "_num_types"):

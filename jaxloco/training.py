@@ -329,18 +329,16 @@ def init_carry(
     _check_devices(config, mesh)
     init = _init_fn(ppo, config)
     env = _as_argument(env)
+    args = (env, key)
+    if tiles is not None:
+        tiles = tuple(np.asarray(t, np.int32) for t in tiles)
+        if len(tiles) != 2 or any(t.shape != (config.num_envs,) for t in tiles):
+            raise ValueError(f"init_carry: argument 'tiles' must be two ({config.num_envs},) int "
+                             f"arrays (terrain type, level); got shapes {[t.shape for t in tiles]}")
+        args = (env, key, tiles)
+    shardings = carry_sharding(jax.eval_shape(init, *args), mesh)
     replicated = NamedSharding(mesh, P())
-    if tiles is None:
-        shardings = carry_sharding(jax.eval_shape(init, env, key), mesh)
-        return jax.jit(init, in_shardings=(replicated, replicated),
-                       out_shardings=shardings)(env, key)
-    tiles = tuple(np.asarray(t, np.int32) for t in tiles)
-    if len(tiles) != 2 or any(t.shape != (config.num_envs,) for t in tiles):
-        raise ValueError(f"init_carry: argument 'tiles' must be two ({config.num_envs},) int "
-                         f"arrays (terrain type, level); got shapes {[t.shape for t in tiles]}")
-    shardings = carry_sharding(jax.eval_shape(init, env, key, tiles), mesh)
-    return jax.jit(init, in_shardings=(replicated, replicated, replicated),
-                   out_shardings=shardings)(env, key, tiles)
+    return jax.jit(init, in_shardings=(replicated,) * len(args), out_shardings=shardings)(*args)
 
 
 def curriculum_of(carry: TrainCarry) -> dict[str, list[int]] | None:
@@ -361,13 +359,13 @@ def curriculum_of(carry: TrainCarry) -> dict[str, list[int]] | None:
     tiles = [getattr(state, name, None) for name in ("terrain_type", "terrain_level")]
     if any(t is None or not getattr(t, "is_fully_addressable", True) for t in tiles):
         return None  # an environment without a curriculum, or robots on other processes
-    return {"terrain_type": np.asarray(state.terrain_type).astype(int).tolist(),
-            "terrain_level": np.asarray(state.terrain_level).astype(int).tolist()}
+    types, levels = (np.asarray(t).astype(int).tolist() for t in tiles)
+    return {"terrain_type": types, "terrain_level": levels}
 
 
-def _saved_tiles(meta: dict, config: TrainConfig, num_types: int, num_levels: int):
+def _saved_tiles(meta: dict, config: TrainConfig, num_levels: int, num_types: int):
     """The ``tiles`` of :func:`init_carry` from a checkpoint's meta, or ``None`` (none saved, or
-    for another number of robots or another grid)."""
+    for another number of robots or a grid of other ``(num_levels, num_types)`` tiles)."""
     saved = (meta or {}).get("curriculum")
     if not saved:
         return None
@@ -856,8 +854,8 @@ def train(
             # the checkpoint recorded the curriculum
             fresh_env = stage_env(env, config, _stage_of(config, start))
             tiles = None
-            if hasattr(fresh_env, "reset_at") and hasattr(fresh_env, "_num_types"):
-                tiles = _saved_tiles(meta, config, fresh_env._num_types, fresh_env._num_levels)
+            if hasattr(fresh_env, "reset_at") and hasattr(fresh_env, "grid"):
+                tiles = _saved_tiles(meta, config, *fresh_env.grid.tile_origins.shape[:2])
             carry = init_carry(fresh_env, ppos[1], config, jax.random.fold_in(run_key, start),
                                mesh, tiles=tiles)._replace(train_state=ts)
             where = ("on the curriculum's saved levels, mean "

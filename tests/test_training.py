@@ -390,10 +390,10 @@ def test_init_carry_starts_each_robot_on_its_saved_tile():
     with pytest.raises(ValueError, match=r"'tiles' must be two \(4,\) int arrays"):
         training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0), tiles=(types[:3], levels[:3]))
     good = {"curriculum": {"terrain_type": types.tolist(), "terrain_level": levels.tolist()}}
-    got = training._saved_tiles(good, cfg, num_types=6, num_levels=3)
+    got = training._saved_tiles(good, cfg, num_levels=3, num_types=6)
     np.testing.assert_array_equal(got[0], types)
     np.testing.assert_array_equal(got[1], levels)
     for meta in ({}, {"curriculum": {"terrain_type": [0], "terrain_level": [0]}},
                  {"curriculum": {"terrain_type": types.tolist(), "terrain_level": [0, 0, 0, 3]}}):
-        assert training._saved_tiles(meta, cfg, num_types=6, num_levels=3) is None
+        assert training._saved_tiles(meta, cfg, num_levels=3, num_types=6) is None
     assert training.curriculum_of(carry._replace(env_state=object())) is None

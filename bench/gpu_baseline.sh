@@ -18,8 +18,10 @@ it=$(iterations_done "$OURS")
 echo "the committed policy has run $it iterations; the MLP baseline gets as many" | tee -a "$OUT/log"
 FROM= RUN=paper-mlp ENCODER=mlp ITERATIONS=$it PAPER_S=${MLP_S:-80} \
   SETS="env.terrain.max_init_level=0" bash bench/gpu_curriculum.sh
-timeout "${OURS_EVAL_S:-130}" python3 examples/evaluate.py --run "$OURS" --name ours \
+JAX_COMPILATION_CACHE_DIR=$JAX_CACHE \
+  timeout "${OURS_EVAL_S:-130}" python3 examples/evaluate.py --run "$OURS" --name ours \
   --num-robots "$N" --batch-size 8192 --out eval/ours 2>&1 | tee -a "$OUT/log"
-timeout "${MLP_EVAL_S:-100}" python3 examples/evaluate.py --run policies/paper-mlp --name mlp \
+JAX_COMPILATION_CACHE_DIR=$JAX_CACHE \
+  timeout "${MLP_EVAL_S:-100}" python3 examples/evaluate.py --run policies/paper-mlp --name mlp \
   --num-robots "$N" --batch-size 8192 --out eval/mlp 2>&1 | tee -a "$OUT/log"
 tar czf "$OUT/eval.tgz" eval

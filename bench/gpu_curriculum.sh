@@ -22,7 +22,8 @@ if [ -n "$FROM" ]; then
 else
   start=(--preset paper --iterations "${ITERATIONS:-100000}")
 fi
-timeout $(( PAPER_S + 40 )) python3 examples/train.py "${start[@]}" --run-dir runs/"$RUN" \
+JAX_COMPILATION_CACHE_DIR=$JAX_CACHE \
+  timeout $(( PAPER_S + 40 )) python3 examples/train.py "${start[@]}" --run-dir runs/"$RUN" \
   --set checkpoint_every=50 --set log_every=5 "${args[@]}" --no-progress --time-limit "$PAPER_S" \
   2>&1 | tee -a "$OUT/log"
 python3 examples/export_policy.py "runs/$RUN" "policies/$RUN" 2>&1 | tee -a "$OUT/log"

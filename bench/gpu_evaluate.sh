@@ -10,9 +10,11 @@ source bench/gpu_setup.sh
 N=${EVAL_N:-200}
 OURS=${OURS:-policies/paper-footmap-attention}
 MLP=${MLP:-policies/paper-mlp}
-timeout "${EVAL_S:-330}" python3 examples/evaluate.py --run "$OURS" --name ours --run "$MLP" \
+JAX_COMPILATION_CACHE_DIR=$JAX_CACHE \
+  timeout "${EVAL_S:-330}" python3 examples/evaluate.py --run "$OURS" --name ours --run "$MLP" \
   --name mlp --num-robots "$N" --batch-size 8192 --out eval/protocol 2>&1 | tee -a "$OUT/log"
-timeout "${HEADING_S:-80}" python3 examples/evaluate.py --run "$OURS" --name ours-random-heading \
+JAX_COMPILATION_CACHE_DIR=$JAX_CACHE \
+  timeout "${HEADING_S:-80}" python3 examples/evaluate.py --run "$OURS" --name ours-random-heading \
   --random-heading --terrains training --no-sweep --num-robots "$N" --batch-size 8192 \
   --out eval/heading 2>&1 | tee -a "$OUT/log"
 tar czf "$OUT/eval.tgz" eval

@@ -6,7 +6,8 @@
 # part's output), paper.tgz, paper-mlp.tgz, eval.tgz.
 [ -z "$JAXLOCO_SETUP" ] && source bench/gpu_setup.sh
 bash bench/gpu_train_pair.sh
-[ "${EVAL_S:-150}" -gt 0 ] && timeout "${EVAL_S:-150}" python3 examples/evaluate.py \
+[ "${EVAL_S:-150}" -gt 0 ] && JAX_COMPILATION_CACHE_DIR=$JAX_CACHE \
+  timeout "${EVAL_S:-150}" python3 examples/evaluate.py \
   --run policies/paper --name ours --run policies/paper-mlp --name mlp \
   --num-robots "${EVAL_N:-50}" --batch-size 8192 --out eval/one_shot 2>&1 | tee -a "$OUT/log"
 tar czf "$OUT/eval.tgz" eval/one_shot

@@ -15,6 +15,14 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
   --target /tmp/site $wheels || exit 1
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 OUT=${OUT:-/tmp/out} JAXLOCO_SETUP=1
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
+# JAX's persistent compilation cache for training and evaluation (gpu_curriculum.sh, the
+# evaluate.py calls; not the profiles, which time compiles): a later command on the same warm
+# machine skips their ~45 s compiles (the folder is git-ignored, so it stays there between calls
+# and a fresh machine starts without it). A compile_s in the logs is a cold one only where
+# this line counted 0 entries.
+export JAX_CACHE=$PWD/.jax-cache
+mkdir -p "$JAX_CACHE"
+echo "persistent compilation cache $JAX_CACHE: $(ls "$JAX_CACHE" | wc -l) files" | tee -a "$OUT/log"
 # iterations_done RUN_DIR: how many iterations RUN_DIR's metrics.jsonl records (its last + 1)
 iterations_done() {
   python3 -c "import json, sys; print(json.loads(open(sys.argv[1] + '/metrics.jsonl')

@@ -298,12 +298,12 @@ def read_meta(run_dir: str | Path, step: int) -> dict:
     Raises:
       CheckpointError: there is no such checkpoint, or its meta cannot be read.
     """
-    manager = checkpoint_manager(run_dir, read_only=True)
-    if int(step) not in checkpoint_steps(run_dir):
+    steps = checkpoint_steps(run_dir)
+    if int(step) not in steps:
         raise CheckpointError(f"read_meta: {Path(run_dir) / 'checkpoints'} has no checkpoint "
-                              f"{step}; it has {checkpoint_steps(run_dir)}")
+                              f"{step}; it has {steps}")
     try:
-        return _read_meta(manager, int(step))
+        return _read_meta(checkpoint_manager(run_dir, read_only=True), int(step))
     except Exception as e:  # orbax raises many kinds for a damaged item
         raise CheckpointError(f"read_meta: checkpoint {step} of {run_dir}: {_why(e)}") from None
 

@@ -9,7 +9,7 @@
 # .whl*/ folder is installed, each wheel once.
 set -o pipefail
 wheels=$(ls .whl*/*.whl 2>/dev/null | awk -F/ '!seen[$NF]++')
-[ -n "$wheels" ] || { echo "gpu_setup.sh: no wheels under .whl*/ (carry .whl or .whl-peer)"; exit 1; }
+[ -n "$wheels" ] || { echo "gpu_setup.sh: no wheels under .whl*/ (carry .whl or .whl-peer; bash bench/make_wheels.sh builds both)"; exit 1; }
 # shellcheck disable=SC2086
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
   --target /tmp/site $wheels || exit 1

@@ -1,8 +1,7 @@
 # Sourced by every bench/gpu_*.sh device script: installs the carried wheels (.whl/) into
 # /tmp/site, puts them and the repo on PYTHONPATH, and records the card in $OUT/gpu.txt.
-# Our runs need mujoco, mujoco-core, mujoco-mjx, mujoco-studio(-wasm), glfw, pyopengl, trimesh,
-# websockets, tyro, docstring-parser, typeguard, tensorboardx; the peer's (gpu_peer_ppo.sh,
-# gpu_env.sh) also brax, playground, ml-collections, mediapy, jaxopt. The working tree plus the
+# bench/make_wheels.sh downloads them, pinned: ours (.whl/) and the peer's extra ones for
+# gpu_peer_ppo.sh, gpu_env.sh and gpu_train_peer.sh (runs/peer-whl/). The working tree plus the
 # carried wheels must stay under the device's 64 MiB: carry the peer's wheels only for its runs,
 # as .whl-peer/ (bench/make_peer_carry.sh: ours without mujoco-studio(-wasm), pyopengl, glfw and
 # websockets, which no training, evaluation or peer run imports, plus the peer's). Every carried

@@ -535,18 +535,22 @@ def stones(
     d = _clip_difficulty(difficulty)
     u_shift, u_top = _draw(key, *_lattice_shapes(_lattice_half(t, size, gap)))
     lat = _stone_lattice(u_shift, u_top, t, d, size, gap, shift, height)
-    floor = _gap_floor(lat, _lerp(gap, d) < narrow_gap, narrow_gap_depth, tile.pit_depth)
-    return _with_platform(t, jnp.where(lat.on, lat.top, floor))
+    narrow = _lerp(gap, d) < narrow_gap
+    return _with_platform(t, _on_stones(lat.on, lat.top, narrow, narrow_gap_depth, -tile.pit_depth))
 
 
-def _gap_floor(lat: _Lattice, narrow: jax.Array, depth: float, pit_depth: float) -> jax.Array:
-    """``(n, n)`` m: the floor of the gaps: ``depth`` below the lowest stone top in each node's
-    3 x 3 neighbourhood where ``narrow`` (a traced bool), else (or with no stone around) the pit.
+def _on_stones(
+    on: jax.Array, top: jax.Array, narrow: jax.Array, depth: float, pit: float | jax.Array
+) -> jax.Array:
+    """``(n, n)`` m: ``top`` on the stones (``on``), the floor of the gaps elsewhere: ``depth``
+    below the lowest stone top in each node's 3 x 3 neighbourhood where ``narrow`` (a traced
+    bool), else (or with no stone around) the pit at height ``pit`` (scalar or ``(n, n)``, m).
     """
-    tops = jnp.where(lat.on, lat.top, jnp.inf)
-    lowest = jax.lax.reduce_window(tops, jnp.inf, jax.lax.min, (3, 3), (1, 1), "SAME")
-    shallow = jnp.where(jnp.isfinite(lowest), lowest - depth, -pit_depth)
-    return jnp.where(narrow, shallow, -pit_depth)
+    lowest = jax.lax.reduce_window(
+        jnp.where(on, top, jnp.inf), jnp.inf, jax.lax.min, (3, 3), (1, 1), "SAME"
+    )
+    shallow = jnp.where(jnp.isfinite(lowest), lowest - depth, pit)
+    return jnp.where(on, top, jnp.where(narrow, shallow, pit))
 
 
 @_accepts_tile_keywords
@@ -590,8 +594,11 @@ def stones_rough(
     amplitude: Ramp = (0.025, 0.075),
     lattice: float = 0.2,
     step: float = 0.005,
+    narrow_gap: float = 0.04,
+    narrow_gap_depth: float = 0.01,
 ) -> jax.Array:
-    """OOD S+R: the paper's stones with ``rough``'s noise added to the stone tops.
+    """OOD S+R: the paper's stones with ``rough``'s noise added to the stone tops; narrow gaps
+    as ``stones``'s, below the noisy tops.
 
     Args:
       key: PRNG key of the tile's random draws.
@@ -600,6 +607,8 @@ def stones_rough(
       amplitude: m, half-range of the noise (as ``rough``).
       lattice: m, spacing of the noise's nodes.
       step: m, the noise is a multiple of it.
+      narrow_gap: m, gaps narrower than this are shallow, not pits (as ``stones``).
+      narrow_gap_depth: m, depth of a narrow gap below the lowest stone top around it.
 
     Returns:
       ``(n, n)`` heights, m.
@@ -610,17 +619,21 @@ def stones_rough(
     u_shift, u_top, u_noise = _draw(key, *_lattice_shapes(half), _noise_shape(t, lattice))
     lat = _stone_lattice(u_shift, u_top, t, d, **_PAPER_STONES)
     noise = _noise(u_noise, t, _lerp(amplitude, d), lattice, step)
-    return _with_platform(t, jnp.where(lat.on, lat.top + noise, -tile.pit_depth))
+    narrow = _lerp(_PAPER_STONES["gap"], d) < narrow_gap
+    heights = _on_stones(lat.on, lat.top + noise, narrow, narrow_gap_depth, -tile.pit_depth)
+    return _with_platform(t, heights)
 
 
-def _stones_stairs(fn, sign, key, difficulty, tile, step_height):
+def _stones_stairs(fn, sign, key, difficulty, tile, step_height, narrow_gap, narrow_gap_depth):
     t = _tile(fn, tile)
     d = _clip_difficulty(difficulty)
     half = _lattice_half(t, _PAPER_STONES["size"], _PAPER_STONES["gap"])
     u_shift, u_top = _draw(key, *_lattice_shapes(half))
     lat = _stone_lattice(u_shift, u_top, t, d, **_PAPER_STONES)
     level = sign * _lerp(step_height, d) * lat.ring
-    return _with_platform(t, jnp.where(lat.on, lat.top, -tile.pit_depth) + level)
+    narrow = _lerp(_PAPER_STONES["gap"], d) < narrow_gap
+    heights = _on_stones(lat.on, lat.top + level, narrow, narrow_gap_depth, level - tile.pit_depth)
+    return _with_platform(t, heights)
 
 
 @_accepts_tile_keywords
@@ -630,20 +643,27 @@ def stones_stairs_up(
     tile: TileSpec = _DEFAULT_TILE,
     *,
     step_height: Ramp = (0.05, 0.23),
+    narrow_gap: float = 0.04,
+    narrow_gap_depth: float = 0.01,
 ) -> jax.Array:
     """OOD S+SU: the paper's stones, each ring of stones around the centre one ``step_height``
-    higher than the ring inside it (the pit follows, ``pit_depth`` below its ring).
+    higher than the ring inside it (the pit follows, ``pit_depth`` below its ring); narrow gaps
+    as ``stones``'s, below the lower stone around them.
 
     Args:
       key: PRNG key of the tile's random draws.
       difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
       tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       step_height: m, rise from one ring of stones to the next.
+      narrow_gap: m, gaps narrower than this are shallow, not pits (as ``stones``).
+      narrow_gap_depth: m, depth of a narrow gap below the lowest stone top around it.
 
     Returns:
       ``(n, n)`` heights, m.
     """
-    return _stones_stairs("stones_stairs_up", 1.0, key, difficulty, tile, step_height)
+    return _stones_stairs(
+        "stones_stairs_up", 1.0, key, difficulty, tile, step_height, narrow_gap, narrow_gap_depth
+    )
 
 
 @_accepts_tile_keywords
@@ -653,6 +673,8 @@ def stones_stairs_down(
     tile: TileSpec = _DEFAULT_TILE,
     *,
     step_height: Ramp = (0.05, 0.23),
+    narrow_gap: float = 0.04,
+    narrow_gap_depth: float = 0.01,
 ) -> jax.Array:
     """OOD S+SD: as ``stones_stairs_up`` but each ring ``step_height`` lower.
 
@@ -661,11 +683,15 @@ def stones_stairs_down(
       difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
       tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       step_height: m, drop from one ring of stones to the next.
+      narrow_gap: m, gaps narrower than this are shallow, not pits (as ``stones``).
+      narrow_gap_depth: m, depth of a narrow gap below the lowest stone top around it.
 
     Returns:
       ``(n, n)`` heights, m.
     """
-    return _stones_stairs("stones_stairs_down", -1.0, key, difficulty, tile, step_height)
+    return _stones_stairs(
+        "stones_stairs_down", -1.0, key, difficulty, tile, step_height, narrow_gap, narrow_gap_depth
+    )
 
 
 @_accepts_tile_keywords

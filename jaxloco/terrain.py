@@ -105,12 +105,16 @@ triangulates each cell, so a wall between a stone node and a pit node is a slope
 hole is ``(gap + s)`` wide at the stone tops, ``gap`` wide half-way down and ``(gap - s)`` at the
 bottom (Isaac Gym's trimesh made such walls vertical).
 
-Narrow gaps. A gap narrower than a foot (``narrow_gap`` = 0.04 m, the A1's foot diameter; the
-table's levels 0 and 1) is not a pit for the foot: in the paper (vertical walls, exact widths) a
-2 cm foot cannot enter a 2.5 cm gap, and level 0 is nearly flat. A one-cell gap 1 m deep becomes,
-once triangulated, a V-groove 10 cm wide at the top into which a foot sphere wedges deeply. So
-the nodes of a gap narrower than ``narrow_gap`` lie only ``narrow_gap_depth`` (1 cm) below the
-lowest stone top around them (the 3 x 3 neighbourhood); wider gaps keep the pit.
+Narrow gaps. A gap narrower than a foot (``narrow_gap`` = 0.04 m, the A1's foot diameter; of the
+table's levels only level 0's 2.5 cm, level 1's is 4.4 cm) is not a pit for the foot: in the paper
+(vertical walls, exact widths) a 2 cm foot cannot enter a 2.5 cm gap, and level 0 is nearly flat. A
+one-cell gap 1 m deep becomes, once triangulated, a V-groove 10 cm wide at the top into which a
+foot sphere wedges deeply. So the nodes of a gap narrower than ``narrow_gap`` lie only
+``narrow_gap_depth`` (1 cm) below the lowest stone top around them (the 3 x 3 neighbourhood); wider
+gaps keep the pit. The same holds on the out-of-domain terrains built on the paper's stones
+(``stones_rough``, ``stones_stairs_up``, ``stones_stairs_down``), whose level 0 has the table's 2.5
+cm gaps too: there the lowest top is that of the noisy stone, or of the lower ring where a gap
+separates two rings.
 
 The grid
 --------

@@ -175,14 +175,20 @@ def test_stone_gap_grows_and_size_shrinks(every, name):
     assert gaps[0] >= 1
 
 
+PAPER_STONES_TYPES = ["stones", "stones_rough", "stones_stairs_up", "stones_stairs_down"]
+
+
 def layout_tile(every, name, level):
-    """The tile of ``every``, or for ``stones`` the same tile with every gap a pit
-    (``narrow_gap=0``): the lattice laws read stones and gaps from pits, and level 0's narrow gaps
-    are shallow (``test_narrow_gaps_lower_only_the_gap_nodes``)."""
-    if name != "stones":
+    """The tile of ``every``, or for the terrains of the paper's stones the same tile with every
+    gap a pit (``narrow_gap=0``): the lattice laws read stones and gaps from pits, and level 0's
+    narrow gaps are shallow (``test_narrow_gaps_lower_only_the_gap_nodes``)."""
+    if name not in PAPER_STONES_TYPES:
         return tile(every, name, level)
     key = T.tile_key(KEY, name, level)
-    return np.asarray(T.stones(key, DIFFICULTY[level], CFG.tile, narrow_gap=0.0))
+    h = np.asarray(T.GENERATORS[name](key, DIFFICULTY[level], CFG.tile, narrow_gap=0.0))
+    stone = ~pit_mask(h, name)
+    np.testing.assert_allclose(h[stone], tile(every, name, level)[stone], atol=1e-6)  # its stones
+    return h
 
 
 def pit_mask(h, name):
@@ -561,6 +567,23 @@ def test_narrow_gaps_are_shallow_and_wide_gaps_are_pits():
     for level, shallow in ((0, True), (1, False), (9, False)):
         h = np.asarray(T.stones(jax.random.key(3), level / 9))
         assert (h.min() > -0.05) == shallow, (level, h.min())
+
+
+@pytest.mark.parametrize("name", PAPER_STONES_TYPES)
+def test_no_terrain_of_the_paper_stones_has_a_pit_at_level0(name):
+    # The law: where the paper's gap is narrower than a foot (level 0) no node of any terrain
+    # built on the paper's stones lies more than 0.2 m below a neighbour (the drop is the
+    # narrow-gap depth plus the stones' relief, ring steps, noise); with narrow_gap=0 the same
+    # tile has its 1 m pits; at the wide gaps (level 9) narrow_gap changes nothing.
+    gen = T.GENERATORS[name]
+
+    def deepest_drop(h):
+        return float((ndimage.maximum_filter(h, size=3) - h).max())
+
+    key0, key9 = T.tile_key(KEY, name, 0), T.tile_key(KEY, name, 9)
+    assert deepest_drop(np.asarray(gen(key0, 0.0))) < 0.2
+    assert deepest_drop(np.asarray(gen(key0, 0.0, narrow_gap=0.0))) > 0.9
+    np.testing.assert_array_equal(gen(key9, 1.0), gen(key9, 1.0, narrow_gap=0.0))
 
 
 @pytest.mark.parametrize("level", [0, 9])

@@ -255,7 +255,10 @@ def eval_env_config(base: EnvConfig, cfg: EvalConfig) -> EnvConfig:
     Facing +x (``spawn_yaw_range = 0``), no domain randomization but the action delay
     ``cfg.action_delay_s``, no observation noise (unless ``cfg.observation_noise``), episodes of
     ``cfg.duration_s``, the command fixed at ``(cfg.velocity, 0, 0)`` and never resampled within
-    the episode, ``cfg.terrain`` tiles.
+    the episode, ``cfg.terrain`` tiles. A policy trained with heading commands keeps them:
+    :func:`set_commands` makes the spawn heading the target, so the yaw-rate command is 0 while
+    the robot holds that heading and steers it back when it turns away (legged_gym's play
+    does the same); without them the yaw rate stays 0.
 
     Args:
       base: the environment the policy was trained in.
@@ -264,9 +267,12 @@ def eval_env_config(base: EnvConfig, cfg: EvalConfig) -> EnvConfig:
     Returns:
       A copy of ``base`` with the fields above replaced.
     """
+    heading = base.commands.heading
     command = commands_lib.CommandConfig(
-        lin_vel_x=(cfg.velocity, cfg.velocity), lin_vel_y=(0.0, 0.0), yaw_rate=(0.0, 0.0),
+        lin_vel_x=(cfg.velocity, cfg.velocity), lin_vel_y=(0.0, 0.0),
+        yaw_rate=base.commands.yaw_rate if heading else (0.0, 0.0),  # heading: the rate's clip
         mode=base.commands.mode, resampling_time=2.0 * cfg.duration_s, zero_below=0.0,
+        heading=heading, heading_gain=base.commands.heading_gain,
     )
     return dataclasses.replace(
         base,
@@ -493,8 +499,9 @@ def _accumulate_outcome(acc: RobotOutcome, t, state, action, active):
 
 def _protocol_commands(env, state, velocity: jnp.ndarray):
     """The protocol's commands for freshly reset robots: ``velocity (N,)`` m/s along world +x
-    (the column's walking direction) whatever the spawn heading, no yaw rate: straight ahead
-    for robots facing +x, at an angle with ``EvalConfig.random_heading``. The spawn yaw is read
+    (the column's walking direction) whatever the spawn heading, holding that heading (no yaw
+    rate while it is held): straight ahead for robots facing +x, at an angle with
+    ``EvalConfig.random_heading``. The spawn yaw is read
     only when headings vary (``spawn_yaw_range``; the tests' toy environments have no MuJoCo
     state)."""
     if not getattr(env.config, "spawn_yaw_range", 0.0):

@@ -4,6 +4,7 @@ first-episode mask, the evaluation grid, and the CSV / Markdown / plot writers."
 from __future__ import annotations
 
 import csv
+import dataclasses
 import logging
 import re
 
@@ -12,8 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxloco import commands, terrain
 from jaxloco import evaluation as ev
-from jaxloco import terrain
 from jaxloco.env import EnvConfig
 from jaxloco.observation import PROPRIO_SLICES
 
@@ -268,9 +269,9 @@ def test_plot_writes_a_png(tmp_path):
 
 def test_random_heading_robots_face_anywhere_and_are_commanded_along_world_x():
     """``EvalConfig.random_heading``: spawn headings spread over the circle; the protocol's
-    command (as its rollout sets it) is still 1 m/s along world +x, with no yaw rate."""
-    import dataclasses
-
+    command (as its rollout sets it) is still 1 m/s along world +x, and with the heading
+    commands of training (``EnvConfig``'s default) the target heading is the spawn heading, so
+    the yaw rate commanded at spawn is 0."""
     from jaxloco import frames
 
     cfg = dataclasses.replace(SMALL, random_heading=True, num_robots=16)
@@ -283,4 +284,23 @@ def test_random_heading_robots_face_anywhere_and_are_commanded_along_world_x():
     assert np.ptp(np.asarray(yaw)) > 3.0
     state = ev._protocol_commands(env, state, jnp.ones(n))  # what the rollout does
     np.testing.assert_allclose(state.W_command[:, :2], np.tile([1.0, 0.0], (n, 1)), atol=1e-6)
-    np.testing.assert_array_equal(state.W_command[:, 2], 0.0)  # no yaw rate
+    np.testing.assert_allclose(state.W_command[:, 2], yaw, atol=1e-6)  # hold the spawn heading
+    rate = commands.resolve_heading(state.W_command, yaw, env.config.commands)[:, 2]
+    np.testing.assert_allclose(rate, 0.0, atol=1e-6)
+
+
+def test_the_evaluation_keeps_the_heading_commands_the_policy_was_trained_with():
+    """The law: a robot that turns ``delta`` away from its spawn heading is commanded back at
+    ``-heading_gain x delta`` (legged_gym's play); without heading commands the rate stays 0."""
+    env, _ = ev._eval_env(EnvConfig(), SMALL)
+    assert env.config.commands.heading == EnvConfig().commands.heading
+    n = 3
+    zeros = jnp.zeros(n, jnp.int32)
+    state = jax.vmap(env.reset_at)(jax.random.split(jax.random.PRNGKey(0), n), zeros, zeros)
+    state = ev._protocol_commands(env, state, jnp.ones(n))
+    delta = jnp.array([0.4, -0.2, 0.0])
+    rate = commands.resolve_heading(state.W_command, delta, env.config.commands)[:, 2]
+    np.testing.assert_allclose(rate, -env.config.commands.heading_gain * delta, atol=1e-6)
+    plain = ev.eval_env_config(dataclasses.replace(EnvConfig(), commands=commands.CommandConfig()),
+                               SMALL)
+    assert plain.commands.heading is None and plain.commands.yaw_rate == (0.0, 0.0)

@@ -27,7 +27,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-__all__ = ["RunningStats", "init", "update", "normalize", "denormalize"]
+__all__ = ["RunningStats", "init", "update", "forget", "normalize", "denormalize"]
 
 PyTree = Any
 
@@ -99,6 +99,32 @@ def update(stats: RunningStats, batch: PyTree) -> RunningStats:
     new_mean = treedef.unflatten(new_mean)
     new_var = treedef.unflatten(new_var)
     return RunningStats(total, new_mean, new_var)
+
+
+def forget(stats: RunningStats, keep: float) -> RunningStats:
+    """The same mean and variance, weighted as if at most ``keep`` samples had been seen.
+
+    For when the distribution of the samples changes (training's stage 2 turns on observation
+    noise and domain randomization): later batches then move the statistics as fast as they did
+    after ``keep`` samples, instead of by ``n / count`` of a count of ~1e9. A feature that was
+    constant (variance 0, a gain of ``1 / sqrt(eps)`` in :func:`normalize`) reaches the new
+    variance's share ``n / (keep + n)`` after one batch of ``n``.
+
+    Args:
+      stats: the statistics.
+      keep: samples, ``> 0``; statistics of fewer samples are returned unchanged.
+
+    Returns:
+      ``stats`` with ``count = min(count, keep)``.
+
+    Raises:
+      ValueError: ``keep`` is not a positive number.
+    """
+    if not isinstance(keep, int | float) or isinstance(keep, bool) or not keep > 0:
+        raise ValueError(f"forget: argument 'keep' must be a positive number of samples; "
+                         f"got {keep!r}")
+    count = jnp.minimum(stats.count, jnp.asarray(keep, stats.count.dtype))
+    return stats._replace(count=count)
 
 
 def normalize(stats: RunningStats, x: PyTree, clip: float = 10.0, eps: float = 1e-4) -> PyTree:

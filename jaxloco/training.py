@@ -62,6 +62,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from jaxloco import normalization as norm
 from jaxloco.checkpoint import (
     CheckpointError,
     _to_savable,  # noqa: F401 - examples/export_policy.py used it from here before
@@ -686,6 +687,20 @@ def _host_metrics(metrics: dict) -> dict[str, float]:
     return host
 
 
+def _forget_statistics(carry: TrainCarry, keep: int) -> TrainCarry:
+    """``carry`` with its normaliser weighted as ``keep`` samples (``normalization.forget``).
+
+    At the switch to stage 2: stage 1's exact observations and nominal robot leave features of
+    variance 0 (the privileged friction, payload), which the cumulative statistics of ~1e9
+    samples would otherwise keep normalising with the largest gain, clipped, for hundreds of
+    iterations once they vary.
+    """
+    ts = carry.train_state
+    stats = norm.forget(ts.normalizer, keep)
+    count = jax.device_put(stats.count, ts.normalizer.count.sharding)
+    return carry._replace(train_state=ts._replace(normalizer=stats._replace(count=count)))
+
+
 def _stage_of(config: TrainConfig, iteration: int) -> int:
     s2 = config.stage2_iteration
     return 2 if s2 is not None and iteration >= s2 else 1
@@ -920,6 +935,11 @@ def train(
                            f"({time_limit_s:.0f} s); --resume continues from checkpoint {saved}")
                 break
             stage = _stage_of(config, it)
+            if it == config.stage2_iteration and it > 0 and config.randomize_from_stage == 2:
+                # noise and randomization start: let the statistics follow the new observations
+                carry = _forget_statistics(carry, config.steps_per_iteration)
+                _say(lead, f"stage 2 from iteration {it}: observation statistics now weigh as "
+                           f"one iteration's {config.steps_per_iteration:,} samples")
             fn = compiled_stage(stage)
             t0 = time.perf_counter()
             new_carry, metrics = fn(carry, jax.random.fold_in(run_key, it))

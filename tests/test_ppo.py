@@ -220,6 +220,33 @@ def test_normalizer_is_identity_before_data_and_standardises_after():
     np.testing.assert_allclose(z.reshape(-1, 2).std(0), 1.0, atol=1e-3)
 
 
+@given(st.integers(1, 50), st.integers(1, 50), st.integers(1, 30), st.floats(-50, 50))
+def test_forgotten_statistics_weigh_a_new_batch_as_keep_samples_would(old, keep, n, shift):
+    # The law: forget keeps mean and variance, caps the count at keep, and the next batch of n
+    # then weighs n / (min(old, keep) + n): as merging it into min(old, keep) samples would.
+    rng = np.random.default_rng(old * 100 + keep)
+    x_old = np.full((old, 2), 1.0, np.float32)  # constant: variance 0 (stage 1's friction)
+    x_old[:, 1] = rng.normal(size=old)
+    x_new = (rng.normal(size=(n, 2)) + shift).astype(np.float32)
+    stats = normalization.update(normalization.init(x_old[0]), x_old)
+    kept = normalization.forget(stats, keep)
+    assert float(kept.count) == min(old, keep)
+    np.testing.assert_array_equal(kept.mean, stats.mean)
+    np.testing.assert_array_equal(kept.var, stats.var)
+    after = normalization.update(kept, x_new)
+    m = min(old, keep)
+    w = n / (m + n)
+    mean = (1 - w) * x_old.mean(0) + w * x_new.mean(0)
+    np.testing.assert_allclose(after.mean, mean, rtol=1e-4, atol=1e-4)
+    assert float(after.count) == m + n
+
+
+@pytest.mark.parametrize("keep", [0, -3, float("nan"), "10", True])
+def test_forget_names_a_keep_that_is_not_a_positive_count(keep):
+    with pytest.raises(ValueError, match="forget: argument 'keep'"):
+        normalization.forget(normalization.init(np.zeros(2)), keep)
+
+
 # --------------------------------------------------------------------------------------------
 # The update
 # --------------------------------------------------------------------------------------------

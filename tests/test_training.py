@@ -283,6 +283,14 @@ def test_stage_two_switches_the_entropy_coefficient(tmp_path):
     result = training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
     assert [h["stage"] for h in result.history] == [1, 1, 2]
     assert training.make_stage_ppo(cfg, 2).config.entropy_coef == cfg.stage2_entropy_coef
+    # stage 2 turns noise and randomization on: the observation statistics are weighted as one
+    # iteration's samples before its batch is merged (2 iterations' worth, not 3)
+    n = cfg.steps_per_iteration
+    assert float(result.carry.train_state.normalizer.count) == 2 * n
+    nominal = toy_config(iterations=3, stage2_iteration=2, checkpoint_every=3,
+                         randomize_from_stage=1)  # nothing changes at stage 2: nothing forgotten
+    kept = training.train(nominal, tmp_path / "run1", progress=False, env=ToyEnv())
+    assert float(kept.carry.train_state.normalizer.count) == 3 * n
 
 
 # --------------------------------------------------------------------------------------------

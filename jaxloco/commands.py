@@ -14,13 +14,14 @@ The rotation is the heading (yaw) only, not the full base orientation: commands 
 and roll or pitch of the trunk should not shrink them. The yaw rate is about the world z axis
 and is the same in both frames.
 
-Heading commands (legged_gym's ``heading_command``, off by default): the third component is then a
-target heading (rad, world frame) instead of a yaw rate, and the yaw rate the policy sees and is
-rewarded for is ``clip(heading_gain * wrap(heading - yaw))`` (:func:`resolve_heading`). With
-directly sampled yaw rates and world-frame velocities the robot chooses its own heading; our
-flat and curriculum runs settled on facing away from the command (the running mean of the
-observed forward command was -0.48 m/s, RESULTS.md). A commanded heading keeps the command's
-direction in the robot's frame as uniform as it was sampled.
+Heading commands (legged_gym's ``heading_command``; off in ``CommandConfig()``, on in
+``EnvConfig()``'s default and so in training): the third component is then a target heading (rad,
+world frame) instead of a yaw rate, and the yaw rate the policy sees and is rewarded for is
+``clip(heading_gain * wrap(heading - yaw))`` (:func:`resolve_heading`). With directly sampled yaw
+rates and world-frame velocities the robot chooses its own heading; our flat and curriculum runs
+settled on facing away from the command (the running mean of the observed forward command was -0.48
+m/s, RESULTS.md). A commanded heading keeps the command's direction in the robot's frame as uniform
+as it was sampled.
 """
 
 from __future__ import annotations
@@ -142,7 +143,8 @@ class CommandConfig:
 
 
 PAPER_COMMANDS = CommandConfig()
-"""Global velocity tracking with legged_gym's ranges (the paper's training setup)."""
+"""Global velocity tracking with legged_gym's ranges and directly sampled yaw rates (the paper's
+commands; training adds heading commands, ``EnvConfig.commands``)."""
 
 
 def _batch_shape(fn: str, shape) -> tuple[int, ...]:

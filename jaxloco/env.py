@@ -29,7 +29,9 @@ only, so a respawned robot needs no extra physics call.
 
 Privileged critic inputs (``Observation.privileged``, 12 values): foot contact flags (4), friction,
 payload / ``privileged_payload_scale_kg`` (2 kg), the push force / ``privileged_push_scale_n``
-(30 N) (3), true base-frame linear velocity (3).
+(30 N) (3), true base-frame linear velocity (3). With legged_gym's velocity pushes (the default
+``randomization``) no force acts and the push entries stay 0: a kick sets the base's velocity,
+which the last three entries carry.
 """
 
 from __future__ import annotations

@@ -270,7 +270,9 @@ def _golden_rollout(fns, start) -> dict[str, np.ndarray]:
 def test_the_step_reproduces_its_golden_values(fns, start):
     """The step's outputs equal those of the step before it was split into named parts
     (``_measure``, ``_reward_terms``, ``_termination``, ``_auto_reset``; the golden file was
-    written by this test at commit aac63f6, with ``JAXLOCO_WRITE_GOLDEN=<path>``). On this CPU
+    written by this test at commit aac63f6, with ``JAXLOCO_WRITE_GOLDEN=<path>``, and again
+    after commit 63551c2 gave level 0 of S+R, S+SU and S+SD their narrow-gap floor: then only
+    the robots on those three terrains, 12-14 of 15, differed from it). On this CPU
     they agreed bit for bit; the tolerance leaves room for another XLA build or CPU. The height
     scan gets a wider one: a scan point on a step edge turns a rounding-sized change of the base
     position into a height change scaled by the edge's slope (on another CPU, 2 of 2805 heights

@@ -447,28 +447,81 @@ def _dataclass_in_hint(hint) -> type | None:
     return None
 
 
-def _as_tuple(value):
-    if isinstance(value, list | tuple):
-        return tuple(_as_tuple(v) for v in value)
-    return value
+def _json_value(hint, value, where: str):
+    """``value`` read from JSON as the type ``hint`` says: lists become tuples, dicts become
+    config dataclasses; anything of another type raises a :class:`ConfigError` naming ``where``.
+    """
+
+    def bad(wanted: str):
+        return ConfigError(f"config_from_dict: {where} is {value!r}; wanted {wanted}")
+
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is type(None):
+        if value is not None:
+            raise bad("null")
+        return None
+    if isinstance(hint, types.UnionType) or origin is typing.Union:
+        if value is None and type(None) in args:
+            return None
+        for arg in (a for a in args if a is not type(None)):
+            with contextlib.suppress(ConfigError):
+                return _json_value(arg, value, where)
+        raise bad(" or ".join(_type_name(a) for a in args))
+    if origin is typing.Literal:
+        if value not in args or isinstance(value, bool) != isinstance(args[0], bool):
+            raise bad("one of " + ", ".join(repr(a) for a in args))
+        return value
+    if dataclasses.is_dataclass(hint):
+        if not isinstance(value, dict):
+            raise bad(f"an object of {hint.__name__}'s fields")
+        return _from_json(hint, value, where)
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise bad(f"a list ({_type_name(hint)})")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_json_value(args[0], v, f"{where}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise bad(f"a list of {len(args)} ({_type_name(hint)})")
+        return tuple(_json_value(a, v, f"{where}[{i}]")
+                     for i, (a, v) in enumerate(zip(args, value, strict=True)))
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise bad("true or false")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad("an integer")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise bad("a number")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise bad("a string")
+        return value
+    raise ConfigError(f"config_from_dict: {where} has a type this reader does not know: {hint!r}")
+
+
+def _type_name(hint) -> str:
+    if hint is type(None):
+        return "null"
+    if typing.get_origin(hint) is not None:  # tuple[float, float], Literal[...]
+        return repr(hint).replace("typing.", "")
+    return getattr(hint, "__name__", repr(hint))
 
 
 def _from_json(cls: type, data: dict, where: str):
     hints = typing.get_type_hints(cls)
-    default = cls()
-    unknown = sorted(set(data) - set(_field_names(default)))
+    unknown = sorted(set(data) - set(_field_names(cls())))
     if unknown:
         raise ConfigError(f"config_from_dict: unknown fields {unknown} in {where or cls.__name__}")
-    kwargs = {}
-    for name, value in data.items():
-        current = getattr(default, name)
-        sub = _dataclass_in_hint(hints.get(name))
-        if isinstance(value, dict) and sub is not None:
-            kwargs[name] = _from_json(sub, value, f"{where}.{name}" if where else name)
-        else:
-            kwargs[name] = _as_tuple(value) if isinstance(current, tuple) or value is None \
-                or isinstance(value, list) else value
-    return cls(**kwargs)
+    kwargs = {name: _json_value(hints[name], value, f"{where}.{name}" if where else name)
+              for name, value in data.items()}
+    try:
+        return cls(**kwargs)
+    except (ValueError, TypeError) as e:  # a dataclass's own check (__post_init__)
+        raise ConfigError(f"config_from_dict: {where or cls.__name__}: {e}") from None
 
 
 def config_from_dict(data: dict) -> TrainConfig:
@@ -481,7 +534,9 @@ def config_from_dict(data: dict) -> TrainConfig:
       The :class:`TrainConfig`.
 
     Raises:
-      ConfigError: a field the current :class:`TrainConfig` does not have (named).
+      ConfigError: a field the current :class:`TrainConfig` does not have, or a value of
+        another type than the field's (an integer for a number is fine; a list must have the
+        tuple's length; a string must be one of a ``Literal``'s choices), naming the field.
     """
     return _from_json(TrainConfig, data, "")
 

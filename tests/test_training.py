@@ -346,6 +346,42 @@ def test_config_from_dict_rejects_unknown_fields():
         training.config_from_dict(data)
 
 
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        (("seed",), "abc", "seed is 'abc'; wanted an integer"),
+        (("seed",), True, "seed is True; wanted an integer"),
+        (("stage2_iteration",), 1.5, "stage2_iteration is 1.5"),
+        (("env", "noise"), "NoiseConfig", "env.noise is 'NoiseConfig'"),
+        (("env", "randomization", "friction"), 0.5, "env.randomization.friction is 0.5"),
+        (("env", "randomization", "friction"), [0.5], "friction is \\[0.5\\]"),
+        (("env", "terrain", "types"), ["flat", 3], "env.terrain.types\\[1\\] is 3"),
+        (("network", "encoder"), "bogus", "network.encoder is 'bogus'; wanted one of"),
+        (("ppo", "learning_rate"), "1e-3", "ppo.learning_rate is '1e-3'; wanted a number"),
+    ],
+)
+def test_config_from_dict_rejects_values_of_another_type_naming_the_field(field, value, match):
+    """A config file is read as its fields' types say; a value of another type fails where it
+    is read, naming its dotted path, not later inside training."""
+    data = training.config_to_dict(training.PRESETS["cpu"])
+    *sections, name = field
+    node = data
+    for section in sections:
+        node = node[section]
+    node[name] = value
+    with pytest.raises(ValueError, match=match):
+        training.config_from_dict(data)
+
+
+def test_config_from_dict_reads_an_integer_for_a_number_and_a_list_for_a_tuple():
+    data = training.config_to_dict(training.PRESETS["cpu"])
+    data["ppo"]["learning_rate"] = 1
+    data["env"]["randomization"]["friction"] = [1, 2]
+    cfg = training.config_from_dict(data)
+    assert cfg.ppo.learning_rate == 1.0 and isinstance(cfg.ppo.learning_rate, float)
+    assert cfg.env.randomization.friction == (1.0, 2.0)
+
+
 # --------------------------------------------------------------------------------------------
 # One smoke run with the real MJX environment
 # --------------------------------------------------------------------------------------------

@@ -192,13 +192,15 @@ class NetworkConfig:
         W_v,h (sum_t a_t t) + b_v,h``; the folded form never projects the 187 tokens to keys and
         values (8x fewer multiply-adds, no ``(N, 187, 16, 4)`` intermediates).
       compute_dtype: ``"float32"`` (default) or ``"bfloat16"``: the dtype of the heightmap
-        encoders' convolutions and attention (parameters stay float32 and are cast; matrix
+        encoders' convolutions and attention (the attention encoders' single-query attention,
+        the transformer's self-attention layers; parameters stay float32 and are cast; matrix
         products accumulate in float32 on GPUs; the encoder output is cast back to float32).
         The MLPs, the action distribution and the losses always run in float32.
       matmul_precision: the ``precision=`` of the heightmap encoders' convolutions (all
-        encoders, every ``conv_impl`` form) and of the attention encoders' attention products
-        (both ``attention_impl`` forms): ``"default"`` (``None``: XLA's default, which on
-        recent NVIDIA GPUs may already round float32 inputs to TensorFloat-32),
+        encoders, every ``conv_impl`` form) and of the attention products (both
+        ``attention_impl`` forms, and the transformer's layers): ``"default"`` (``None``:
+        XLA's default, which on recent NVIDIA GPUs may already round float32 inputs to
+        TensorFloat-32),
         ``"tensorfloat32"`` (``lax.Precision.HIGH``: TF32 inputs with float32 accumulation on
         NVIDIA GPUs from Ampere on; plain float32 on the CPU) or ``"float32"``
         (``lax.Precision.HIGHEST``: full float32). Same parameters, same function up to
@@ -509,11 +511,12 @@ class _TransformerEncoder(nn.Module):
         cfg = self.config
         act = _ACTIVATIONS[cfg.activation]
         d = cfg.d_model
+        dt = _DTYPES[cfg.compute_dtype]
         prec = _PRECISIONS[cfg.matmul_precision]
         h = heights_from_scan(obs.scan_xyz, cfg)[..., None]
-        f = act(_Conv(cfg.cnn_channels, (5, 5), impl=cfg.conv_impl, precision=prec,
-                      name="conv_0")(h))
-        f = _Conv(d, (3, 3), 2, cfg.conv_impl, precision=prec, name="conv_1")(f)  # (N, 9, 6, d)
+        f = act(_Conv(cfg.cnn_channels, (5, 5), 1, cfg.conv_impl, dt, prec, name="conv_0")(h))
+        f = _Conv(d, (3, 3), 2, cfg.conv_impl, dt, prec, name="conv_1")(f)  # (N, 9, 6, d)
+        f = f.astype(jnp.float32)  # the tokens, their sums and the layer norms in float32
         n = f.shape[0]
         prop = nn.Dense(d, name="proprio_token")(obs.proprio)[:, None, :]
         x = jnp.concatenate([prop, f.reshape(n, -1, d)], axis=1)  # (N, 1 + 54, d)
@@ -522,8 +525,9 @@ class _TransformerEncoder(nn.Module):
         for i in range(cfg.transformer_layers):
             y = nn.LayerNorm(name=f"ln_attn_{i}")(x)
             x = x + nn.MultiHeadDotProductAttention(
-                num_heads=cfg.transformer_heads, qkv_features=d, out_features=d, name=f"mha_{i}"
-            )(y, y, y)
+                num_heads=cfg.transformer_heads, qkv_features=d, out_features=d, dtype=dt,
+                precision=prec, name=f"mha_{i}"
+            )(y, y, y).astype(jnp.float32)
             y = nn.LayerNorm(name=f"ln_mlp_{i}")(x)
             y = act(nn.Dense(cfg.transformer_mlp_ratio * d, name=f"mlp_in_{i}")(y))
             x = x + nn.Dense(d, name=f"mlp_out_{i}")(y)

@@ -308,12 +308,14 @@ def test_banded_convolutions_give_the_losses_and_gradients_of_im2col():
         assert _rel(g, r) < 1e-5, (jax.tree_util.keystr(path[0]), _rel(g, r))
 
 
-def test_bfloat16_encoders_stay_within_bfloat16_rounding_of_float32():
+@pytest.mark.parametrize("encoder", ["footmap_attention", "cnn", "transformer"])
+def test_bfloat16_encoders_stay_within_bfloat16_rounding_of_float32(encoder):
     # bfloat16 has an 8-bit mantissa (relative rounding 2^-8 = 0.4 %): the loss within 1 %, the
-    # whole gradient within 5 % of the float32 reference (norm-wise).
+    # whole gradient within 5 % of the float32 reference (norm-wise). Every heightmap encoder
+    # honours the setting: its loss differs from float32's.
     obs = _obs((16,), seed=5)
-    ref_loss, ref_grads = _ppo_loss_and_grads("footmap_attention", obs)
-    loss, grads = _ppo_loss_and_grads("footmap_attention", obs, compute_dtype="bfloat16")
+    ref_loss, ref_grads = _ppo_loss_and_grads(encoder, obs)
+    loss, grads = _ppo_loss_and_grads(encoder, obs, compute_dtype="bfloat16")
     assert float(loss) != float(ref_loss)  # the encoders really ran in bfloat16
     assert abs(float(loss - ref_loss)) <= 1e-2 * abs(float(ref_loss))
     flat = lambda t: jnp.concatenate([x.ravel() for x in jax.tree.leaves(t)])

@@ -29,7 +29,8 @@ __all__ = [
     "terrain",
     "training",
 ]
-"""The public submodules. None is imported here (the package import stays light); import the
-ones you need, e.g. ``import jaxloco.training``."""
+"""The public submodules. ``import jaxloco`` imports none of them (the package import stays
+light); import the ones you need, e.g. ``import jaxloco.training``. ``from jaxloco import *``
+imports them all, MuJoCo, flax and orbax with them."""
 
 __version__ = "0.1.0"

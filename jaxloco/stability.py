@@ -496,8 +496,16 @@ def capture_point_margin(
       0.1
     """
     fn = "capture_point_margin"
+    _validate.broadcast_batch(  # all five at once, so that a mismatch names the right ones
+        fn,
+        com_xy=(_validate.trailing(fn, "com_xy", com_xy, (2,)), 1),
+        com_vel_xy=(_validate.trailing(fn, "com_vel_xy", com_vel_xy, (2,)), 1),
+        com_height=(_validate.trailing(fn, "com_height", com_height, ()), 0),
+        feet_xy=(_validate.trailing(fn, "feet_xy", feet_xy, (4, 2)), 2),
+        in_contact=(_contact_mask(fn, "in_contact", in_contact), 1),
+    )
     cp = _capture_point(fn, com_xy, com_vel_xy, com_height, gravity)
-    return _margin_of(fn, "com_xy", cp, feet_xy, in_contact)
+    return _margin_of(fn, "capture point", cp, feet_xy, in_contact)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -661,6 +661,10 @@ def test_second_call_with_the_same_shapes_does_not_retrace():
         (lambda: stability.capture_point_margin(np.zeros(2), np.zeros(2), 0.3, np.zeros((4, 2)),
                                                 np.ones(2, bool)),
          r"capture_point_margin: argument 'in_contact' has shape \(2,\)"),
+        (lambda: stability.capture_point_margin(np.zeros(2), np.zeros((3, 2)), 0.3,
+                                                np.zeros((5, 4, 2)), np.ones(4, bool)),
+         r"capture_point_margin: batch axes do not broadcast: 'com_xy' \(\), "
+         r"'com_vel_xy' \(3,\), 'com_height' \(\), 'feet_xy' \(5,\)"),
         (lambda: stability.cop_margin(np.zeros((4, 2)), np.zeros(4), min_force=-1.0),
          r"cop_margin: argument 'min_force' must be >= 0"),
         (lambda: stability.capture_point(np.zeros(2), np.zeros(2), 0.3, gravity=0.0),

@@ -1,7 +1,9 @@
 """The terrain curriculum (legged_gym's rule): which level and column of the grid a robot uses.
 
-Robots are assigned to grid columns (terrain types) once, in proportion to the column weights,
-and start on a random level up to ``TerrainConfig.max_init_level``. At each reset a robot moves
+A robot's grid column (terrain type) is drawn when it is first reset, with probabilities in
+proportion to the column weights (``LocomotionEnv.reset``; legged_gym instead assigns contiguous
+blocks of robots, which :func:`assign_types` computes for a batch), and it starts on a random level
+up to ``TerrainConfig.max_init_level`` (:func:`initial_levels`). At each reset a robot moves
 up a level if it walked farther than half a tile, down if it walked less than half of its
 commanded distance; past the top level it goes to a random level. Levels here are grid rows:
 for the training grid, row ``l`` is level ``l`` (``jaxloco.terrain.spawn_origins`` turns rows

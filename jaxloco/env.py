@@ -504,8 +504,10 @@ class LocomotionEnv:
         )
 
     def reset(self, key: jax.Array) -> EnvState:
-        """A new episode for one robot: terrain type drawn by the grid's proportions, a starting
-        level in ``0..config.terrain.max_init_level``, spawn, command.
+        """A new episode for one robot: terrain type drawn by the grid's proportions (each robot
+        independently; legged_gym assigns contiguous blocks, ``curriculum.assign_types``), a
+        starting level uniform in ``0..config.terrain.max_init_level``
+        (``curriculum.initial_levels``), spawn, command.
 
         Args:
           key: PRNG key.
@@ -516,7 +518,7 @@ class LocomotionEnv:
         k_type, k_level, k_rest = jax.random.split(key, 3)
         ttype = jax.random.choice(k_type, self._num_types, p=self.grid.type_weights)
         max_level = min(self.config.terrain.max_init_level, self._num_levels - 1)
-        level = jax.random.randint(k_level, (), 0, max_level + 1)
+        level = curriculum.initial_levels(k_level, (), max_level)
         return self.reset_at(k_rest, ttype, level)
 
     def reset_at(self, key: jax.Array, terrain_type, terrain_level) -> EnvState:

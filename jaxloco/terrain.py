@@ -125,8 +125,8 @@ at world ``((l + 0.5) * tile_size, (t + 0.5) * tile_size)``. Index convention: `
 the world height at ``x = origin_xy[0] + i * s``, ``y = origin_xy[1] + j * s``; with the half-cell
 node placement, ``origin_xy = -border_size + s / 2``. legged_gym spreads the types over 20
 columns in proportion; here each type has one column (robots never touch each other, in MJX as
-in legged_gym's per-robot collision groups, so many may share a tile), ``proportions`` weight the
-assignment of robots to columns (``jaxloco.curriculum.assign_types``), and a name repeated in
+in legged_gym's per-robot collision groups, so many may share a tile), ``proportions`` are the
+probabilities with which a robot's column is drawn at its first reset, and a name repeated in
 ``types`` adds another random instance. A tile depends only on ``(key, type name, level)`` (and
 the copy number of a repeated name), so an evaluation grid of chosen types and levels has the
 same tiles as the training grid built from the same key.

@@ -283,6 +283,13 @@ def test_stage_two_switches_the_entropy_coefficient(tmp_path):
     result = training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
     assert [h["stage"] for h in result.history] == [1, 1, 2]
     assert training.make_stage_ppo(cfg, 2).config.entropy_coef == cfg.stage2_entropy_coef
+    # the compiled update of each iteration used its stage's coefficient: the loss is linear in
+    # its terms, so (policy + value_coef * value - total) / entropy recovers the coefficient
+    used = [(h["ppo/policy_loss"] + cfg.ppo.value_coef * h["ppo/value_loss"]
+             - h["ppo/total_loss"]) / h["ppo/entropy"] for h in result.history]
+    wanted = [cfg.ppo.entropy_coef] * 2 + [cfg.stage2_entropy_coef]
+    assert cfg.ppo.entropy_coef != cfg.stage2_entropy_coef
+    np.testing.assert_allclose(used, wanted, rtol=1e-3)
     # stage 2 turns noise and randomization on: the observation statistics are weighted as one
     # iteration's samples before its batch is merged (2 iterations' worth, not 3)
     n = cfg.steps_per_iteration

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from jaxloco import commands as commands_lib
+from jaxloco import footmap as footmap_lib
 from jaxloco import randomization as randomization_lib
 from jaxloco import terrain as terrain_lib
 from jaxloco.env import EnvConfig
@@ -192,8 +193,8 @@ PRESETS: dict[str, TrainConfig] = {
 # --------------------------------------------------------------------------------------------
 
 # Modules whose upper-case constants may be named as the value of a config section, e.g.
-# ``env.terrain=TEST`` or ``env.randomization=NO_RANDOMIZATION``.
-_PRESET_MODULES = (terrain_lib, randomization_lib, commands_lib)
+# ``env.terrain=TEST``, ``env.randomization=NO_RANDOMIZATION`` or ``env.footmap=PAPER_FOOTMAP``.
+_PRESET_MODULES = (terrain_lib, randomization_lib, commands_lib, footmap_lib)
 
 
 def _tyro_markers():

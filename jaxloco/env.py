@@ -75,7 +75,10 @@ __all__ = [
     "STABILITY_CRITERIA",
     "NUM_PRIVILEGED",
     "PRIVILEGED_SLICES",
+    "vmapped",
 ]
+
+_MIN_CONTACT_FORCE = stability.MIN_CONTACT_FORCE  # the field ``EnvConfig.stability`` shadows it
 
 StabilityCriterion = Literal["cop", "com", "cp", "none"]
 """The stability reward criterion of ``EnvConfig.stability`` (``"none"``: off)."""
@@ -173,7 +176,7 @@ class EnvConfig:
     substeps: int = 4
     episode_length_s: float = 20.0
     stability: StabilityCriterion = "cop"
-    min_contact_force: float = 1.0
+    min_contact_force: float = _MIN_CONTACT_FORCE
     max_tilt: float = 1.0
     terrain_collision: robot.TerrainCollision = robot.DEFAULT_TERRAIN_COLLISION
     leg_radius: float = 0.02
@@ -998,10 +1001,19 @@ def _batched_step(env: LocomotionEnv, state: EnvState, action: jnp.ndarray) -> E
 
 
 def vmapped(env: LocomotionEnv):
-    """Jitted ``(reset, step)`` over a leading robot axis: ``reset(keys (B,))``, ``step(s, a)``.
+    """Jitted ``(reset, step)`` over a leading robot axis.
 
     The environment travels as an argument (a pytree), so one compilation serves every
     environment built from equal configurations.
+
+    Args:
+      env: the environment.
+
+    Returns:
+      ``(reset, step)``: ``reset(keys)`` takes ``(B,)`` PRNG keys and returns an ``EnvState``
+      whose leaves have a leading ``(B,)`` axis; ``step(state, action)`` takes that state and
+      ``(B, 12)`` actions (joint targets ``q_default + config.robot.action_scale * action``,
+      as :meth:`LocomotionEnv.step`) and returns the next state.
     """
     return (
         lambda keys: _batched_reset(env, keys),

@@ -321,6 +321,14 @@ def test_overrides_set_nested_fields_with_their_types():
     assert cfg.env.randomization.friction is None
 
 
+def test_the_footmap_section_takes_its_preset_by_name():
+    from jaxloco import footmap
+
+    sparse = training.apply_overrides(training.PRESETS["cpu"], ["env.footmap.sigma=0.3"])
+    cfg = training.apply_overrides(sparse, ["env.footmap=PAPER_FOOTMAP"])
+    assert cfg.env.footmap == footmap.PAPER_FOOTMAP != sparse.env.footmap
+
+
 @pytest.mark.parametrize(
     "override, match",
     [

@@ -674,13 +674,12 @@ def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
     fig.savefig(out, dpi=100)
 
 
-def _to_host(x: jax.Array) -> float:
-    """A replicated scalar as a float (in a multi-host run, from this process's own copy)."""
-    return float(np.asarray(x if x.is_fully_addressable else x.addressable_data(0)))
-
-
 def _host_metrics(metrics: dict) -> dict[str, float]:
-    host = {k: _to_host(v) for k, v in metrics.items()}
+    """The iteration's replicated scalar metrics as floats, in one device-to-host transfer (in
+    a multi-host run, from this process's own copies)."""
+    local = {k: v if v.is_fully_addressable else v.addressable_data(0)
+             for k, v in metrics.items()}
+    host = {k: float(v) for k, v in jax.device_get(local).items()}  # one transfer for all
     if host.get("episode/count", 0.0) == 0.0:  # no episode ended: no return to report
         for k in ("episode/return", "episode/length"):
             host.pop(k, None)

@@ -221,13 +221,15 @@ def _ppo_for(network: NetworkConfig, ppo: PPOConfig) -> PPO:
     return make_ppo(make_actor_critic(network), ppo)
 
 
-def load_policy(run_dir: str | Path, obs_example, step: int | None = None,
+def load_policy(run_dir: str | Path, obs_example=None, step: int | None = None,
                 name: str | None = None) -> Policy:
     """The deterministic policy (``ppo.mode``) of a training run's checkpoint.
 
     Args:
-      run_dir: a ``jaxloco.training.train`` run directory (``config.json``, ``checkpoints/``).
-      obs_example: one observation of the evaluation environment (fixes parameter shapes).
+      run_dir: a ``jaxloco.training.train`` run directory (``config.json``, ``checkpoints/``)
+        or a policy directory (``jaxloco.checkpoint.save_policy``).
+      obs_example: one observation, which fixes the parameter shapes (default: the observation
+        spec the checkpoint records; checkpoints written before it did need one).
       step: checkpoint step (default the newest).
       name: method name (default ``<run dir name>`` or ``<name>@<step>`` when ``step`` is given).
 

@@ -304,3 +304,21 @@ def test_the_evaluation_keeps_the_heading_commands_the_policy_was_trained_with()
     plain = ev.eval_env_config(dataclasses.replace(EnvConfig(), commands=commands.CommandConfig()),
                                SMALL)
     assert plain.commands.heading is None and plain.commands.yaw_rate == (0.0, 0.0)
+
+
+def test_a_policy_loads_without_an_observation_from_its_recorded_spec():
+    """``load_policy(dir)`` reads the parameter shapes from the observation spec the checkpoint
+    records; the same parameters as when an observation of those shapes is given."""
+    from pathlib import Path
+
+    from jaxloco import checkpoint
+
+    run = Path(__file__).resolve().parents[1] / "policies" / "paper-mlp"
+    step = checkpoint.checkpoint_steps(run)[-1]
+    obs = checkpoint.observation_example(checkpoint.read_meta(run, step)["observation"])
+    alone, given = ev.load_policy(run), ev.load_policy(run, obs)
+    assert alone.name == given.name == "paper-mlp"
+    for a, b in zip(jax.tree.leaves(alone.params), jax.tree.leaves(given.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    action = jax.jit(alone.apply)(alone.params, jax.tree.map(lambda x: x[None], obs))
+    assert action.shape == (1, 12) and bool(jnp.all(jnp.isfinite(action)))

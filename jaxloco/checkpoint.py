@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import io
+import logging
 import math
 import sys
 import time
@@ -119,7 +120,24 @@ def checkpoint_manager(run_dir: str | Path, keep: int = 3, read_only: bool = Fal
         max_to_keep=None if read_only else keep, create=not read_only, read_only=read_only,
         enable_async_checkpointing=False, save_interval_steps=0 if read_only else 1,
     )
-    return ocp.CheckpointManager(Path(run_dir).absolute() / "checkpoints", options=options)
+    with _without_read_only_notice():
+        return ocp.CheckpointManager(Path(run_dir).absolute() / "checkpoints", options=options)
+
+
+@contextlib.contextmanager
+def _without_read_only_notice():
+    """orbax warns "Given directory is read only" for every manager opened read-only, which
+    this module does on purpose for each restore: drop that one record."""
+
+    def keep(record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith("Given directory is read only")
+
+    logger = logging.getLogger("absl")
+    logger.addFilter(keep)
+    try:
+        yield
+    finally:
+        logger.removeFilter(keep)
 
 
 def checkpoint_steps(run_dir: str | Path) -> list[int]:

@@ -322,3 +322,15 @@ def test_a_policy_loads_without_an_observation_from_its_recorded_spec():
         np.testing.assert_array_equal(a, b)
     action = jax.jit(alone.apply)(alone.params, jax.tree.map(lambda x: x[None], obs))
     assert action.shape == (1, 12) and bool(jnp.all(jnp.isfinite(action)))
+
+
+def test_reading_a_policy_logs_no_read_only_warning(caplog):
+    """Restores open the run read-only on purpose; orbax's warning about it is not shown."""
+    from pathlib import Path
+
+    from jaxloco import checkpoint
+
+    run = Path(__file__).resolve().parents[1] / "policies" / "paper-mlp"
+    with caplog.at_level(logging.INFO):
+        assert checkpoint.checkpoint_steps(run) == [111]
+    assert not [r for r in caplog.records if "read only" in r.getMessage()]

@@ -9,7 +9,9 @@ A run directory's ``checkpoints/<step>/`` (``step`` = iterations done) holds up 
   (:func:`save_policy`, what ``examples/export_policy.py`` writes and ``policies/`` holds) has none;
 * ``meta``: JSON: ``kind`` (``"carry"`` or ``"policy"``), the iteration, the number of arrays and a
   digest of their shapes (so a checkpoint of another network or robot count is named as such,
-  not misread), and ``observation``, the shapes and dtypes of one robot's observation
+  not misread), ``parameters``, the names and shapes of the network's arrays
+  (:func:`parameter_names`: a network whose layers were renamed is named as such too, even where
+  the shapes agree), and ``observation``, the shapes and dtypes of one robot's observation
   (:func:`observation_spec`), so that :func:`restore_train_state` needs no environment.
 
 Arrays are stored by their flat index in the tree (``leaf_00000``...): orbax refuses zero-size
@@ -43,6 +45,7 @@ __all__ = [
     "checkpoint_manager",
     "checkpoint_steps",
     "observation_spec",
+    "parameter_names",
     "observation_example",
     "save_carry",
     "restore_carry",
@@ -101,6 +104,46 @@ def _layout(tree) -> str:
     """A digest of the shapes and dtypes of ``tree``'s leaves, in order."""
     text = ";".join(f"{tuple(x.shape)}{x.dtype}" for x in jax.tree.leaves(tree))
     return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def _key_name(k) -> str:
+    for attr in ("key", "name", "idx"):  # DictKey, GetAttrKey, SequenceKey / FlattenedIndexKey
+        if hasattr(k, attr):
+            return str(getattr(k, attr))
+    return str(k)
+
+
+def parameter_names(train_state) -> list[str]:
+    """The network parameters of a train state as ``"path/to/leaf (shape) dtype"`` lines, in the
+    order they are stored.
+
+    Checkpoints store arrays by position; these names, recorded in the meta item, let a restore
+    tell a network whose layers were renamed or reordered from the one that was saved, which
+    positions alone cannot when the shapes agree.
+
+    Args:
+      train_state: a :class:`~jaxloco.ppo.TrainState` (or its abstract shapes).
+
+    Returns:
+      One line per parameter array.
+    """
+    flat = jax.tree_util.tree_flatten_with_path(train_state.params)[0]
+    return [f"{'/'.join(_key_name(k) for k in path)} {tuple(x.shape)} {x.dtype}"
+            for path, x in flat]
+
+
+def _check_parameter_names(meta: dict, abstract_state, where: str) -> None:
+    saved = meta.get("parameters")
+    if saved is None:  # written before checkpoints recorded them
+        return
+    mine = parameter_names(abstract_state)
+    if saved != mine:
+        diff = next(((a, b) for a, b in zip(saved, mine, strict=False) if a != b),
+                    (saved[len(mine):] or ["nothing"], mine[len(saved):] or ["nothing"]))
+        raise CheckpointError(
+            f"{where} holds {len(saved)} parameter arrays and this network has {len(mine)}; the "
+            f"first difference: the checkpoint has {diff[0]!s}, the network {diff[1]!s} (a "
+            "network of another configuration or version?)")
 
 
 def checkpoint_manager(run_dir: str | Path, keep: int = 3, read_only: bool = False):
@@ -213,7 +256,7 @@ def save_carry(manager, step: int, carry, meta: dict | None = None) -> None:
     import orbax.checkpoint as ocp
 
     meta = {**(meta or {}), "kind": "carry", "num_leaves": len(jax.tree.leaves(carry)),
-            "layout": _layout(carry)}
+            "layout": _layout(carry), "parameters": parameter_names(carry.train_state)}
     manager.save(
         step,
         args=ocp.args.Composite(
@@ -397,6 +440,7 @@ def restore_carry(
                     f"(layout {meta.get('layout', '?')}); this config's has {n_leaves} (layout "
                     f"{layout}): a different num_envs, environment or network?"
                 )
+            _check_parameter_names(meta, abstract.train_state, f"checkpoint {s} of {run_dir}")
             items = {"train_state": ocp.args.StandardRestore(
                 _savable_target(abstract.train_state, shardings.train_state))}
             if not policy_only:
@@ -465,7 +509,8 @@ def save_policy(
             f"save_policy: run_dir={str(run_dir)!r} already holds checkpoint step(s) {existing}; "
             "pass overwrite=True to replace them, or choose another directory")
     spec = None if obs_example is None else observation_spec(obs_example)
-    meta = {**(meta or {}), "kind": "policy", "step": int(step), "observation": spec}
+    meta = {**(meta or {}), "kind": "policy", "step": int(step), "observation": spec,
+            "parameters": parameter_names(train_state)}
     staging = run_dir / f".save_policy-{time.time_ns()}"  # its own manager: no step to skip
     manager = checkpoint_manager(staging, keep=1)
     saved = manager.save(
@@ -547,6 +592,7 @@ def restore_train_state(
                         f"observation spec (written before it did); pass obs_example")
                 obs = observation_example(meta["observation"])
             abstract = jax.eval_shape(ppo.init, jax.random.PRNGKey(0), obs)
+            _check_parameter_names(meta, abstract, f"checkpoint {s} of {run_dir}")
             shardings = jax.tree.map(lambda _: device, abstract)
             with _quiet_failed_reads():
                 restored = manager.restore(s, args=ocp.args.Composite(

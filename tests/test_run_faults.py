@@ -332,6 +332,23 @@ def test_save_policy_refuses_an_occupied_directory_and_overwrite_replaces_it(pol
         checkpoint.save_policy(tmp_path / "other", state, -1)
 
 
+def test_a_checkpoint_of_renamed_parameters_is_refused_naming_the_first(policy, tmp_path,
+                                                                       monkeypatch):
+    # Arrays are stored by position: a network whose layers were renamed but keep their shapes
+    # would load silently into the wrong layers. The recorded names tell it apart.
+    policy_dir, state, step, obs = policy
+    names = checkpoint.parameter_names(state)
+    assert names and all(" (" in n for n in names)
+    renamed = [n.replace("/", "/old_", 1) for n in names]
+    with monkeypatch.context() as m:
+        m.setattr(checkpoint, "parameter_names", lambda _: renamed)
+        checkpoint.save_policy(tmp_path / "renamed", state, step, obs_example=obs)
+    shutil.copy(policy_dir / "config.json", tmp_path / "renamed" / "config.json")
+    with pytest.raises(checkpoint.CheckpointError,
+                       match=r"first difference: the checkpoint has .*old_.*, the network"):
+        checkpoint.restore_train_state(tmp_path / "renamed")
+
+
 # --------------------------------------------------------------------------------------------
 # The documented commands still parse (README.md, RESULTS.md, bench/*.sh)
 # --------------------------------------------------------------------------------------------

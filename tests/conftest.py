@@ -1,4 +1,10 @@
-"""Test-suite settings: a reproducible hypothesis profile for CI and a fast one for local runs."""
+"""Test-suite settings: hypothesis profiles, chosen by ``HYPOTHESIS_PROFILE``.
+
+* ``ci`` (default): reproducible (derandomized), 30 examples per property;
+* ``dev``: 30 random examples per run, so repeated local runs explore new inputs;
+* ``thorough``: 500 random examples per property, for a search before a release
+  (``HYPOTHESIS_PROFILE=thorough make test``; much slower than CI).
+"""
 
 import os
 
@@ -14,5 +20,8 @@ settings.register_profile(
 )
 settings.register_profile(
     "dev", max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.register_profile(
+    "thorough", max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow]
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))

@@ -138,12 +138,13 @@ def _check_parameter_names(meta: dict, abstract_state, where: str) -> None:
         return
     mine = parameter_names(abstract_state)
     if saved != mine:
-        diff = next(((a, b) for a, b in zip(saved, mine, strict=False) if a != b),
-                    (saved[len(mine):] or ["nothing"], mine[len(saved):] or ["nothing"]))
+        i = next((i for i, (a, b) in enumerate(zip(saved, mine, strict=False)) if a != b),
+                 min(len(saved), len(mine)))  # or where the shorter list ends
+        have, want = (names[i] if i < len(names) else "nothing" for names in (saved, mine))
         raise CheckpointError(
             f"{where} holds {len(saved)} parameter arrays and this network has {len(mine)}; the "
-            f"first difference: the checkpoint has {diff[0]!s}, the network {diff[1]!s} (a "
-            "network of another configuration or version?)")
+            f"first difference: the checkpoint has {have}, the network {want} (a network of "
+            "another configuration or version?)")
 
 
 def checkpoint_manager(run_dir: str | Path, keep: int = 3, read_only: bool = False):

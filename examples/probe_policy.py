@@ -1,8 +1,10 @@
 """Probe a trained policy beyond the paper's protocol: how it walks in each command direction,
-and which commands and velocities it saw in training (its observation normaliser).
+whether it turns to a new target heading, and which commands and velocities it saw in training
+(its observation normaliser).
 
     python examples/probe_policy.py policies/paper-footmap-attention
     python examples/probe_policy.py policies/flat-mlp --random-heading --duration 3
+    python examples/probe_policy.py policies/paper-mlp --heading --duration 8
 
 The normaliser's running means are over every observation of the run (the checkpoint's
 ``TrainState.normalizer``); commands are sampled with mean 0, so a far-from-zero mean forward
@@ -31,6 +33,11 @@ def main(argv=None) -> int:
     p.add_argument("--duration", type=float, default=3.0, help="seconds")
     p.add_argument("--velocity", type=float, default=1.0, help="m/s")
     p.add_argument("--random-heading", action="store_true", help="spawn at random headings")
+    p.add_argument("--heading", action="store_true",
+                   help="probe heading tracking instead: a target heading at each --offsets "
+                        "(degrees to the left) with --velocity m/s along it, for --duration s")
+    p.add_argument("--offsets", nargs="+", type=float, default=list(ev.HEADING_OFFSETS_DEG),
+                   help="target headings of --heading, degrees to the left of the spawn heading")
     args = p.parse_args(argv)
 
     base = training.load_config(args.run).env
@@ -40,15 +47,26 @@ def main(argv=None) -> int:
         loaded["policy"] = ev.load_policy(args.run, obs, step=args.step)
         return loaded["policy"]
 
-    rows = ev.direction_sweep(loader, base, args.directions, num_robots=args.num_robots,
-                              duration_s=args.duration, velocity=args.velocity,
-                              random_heading=args.random_heading)
     print(f"{args.run}: {args.num_robots} robots, {args.velocity} m/s for {args.duration} s, "
           f"heading {'random' if args.random_heading else '0'}")
-    print("direction deg | path m | speed along m/s | base z m | mean max|action| | survival")
-    for r in rows:
-        print(f"{r['direction_deg']:13.0f} | {r['path_m']:6.2f} | {r['speed_along']:15.2f} | "
-              f"{r['base_z']:8.3f} | {r['max_abs_action']:16.2f} | {r['survival']:8.2f}")
+    if args.heading:
+        rows = ev.heading_response(loader, base, args.offsets, num_robots=args.num_robots,
+                                   duration_s=args.duration, velocity=args.velocity,
+                                   random_heading=args.random_heading)
+        print("target deg | turned to 15 deg | time to turn s | error in the last s, deg | "
+              "speed along m/s | survival")
+        for r in rows:
+            print(f"{r['offset_deg']:10.0f} | {r['turned']:16.2f} | {r['time_to_turn_s']:14.2f} | "
+                  f"{r['final_error_deg']:24.1f} | {r['speed_along']:15.2f} | "
+                  f"{r['survival']:8.2f}")
+    else:
+        rows = ev.direction_sweep(loader, base, args.directions, num_robots=args.num_robots,
+                                  duration_s=args.duration, velocity=args.velocity,
+                                  random_heading=args.random_heading)
+        print("direction deg | path m | speed along m/s | base z m | mean max|action| | survival")
+        for r in rows:
+            print(f"{r['direction_deg']:13.0f} | {r['path_m']:6.2f} | {r['speed_along']:15.2f} | "
+                  f"{r['base_z']:8.3f} | {r['max_abs_action']:16.2f} | {r['survival']:8.2f}")
 
     stats = jax.tree.leaves(loaded["policy"].params.normalizer.mean)
     proprio = np.asarray(stats[0]) if stats and np.ndim(stats[0]) == 1 else None

@@ -78,6 +78,8 @@ __all__ = [
     "evaluate_policy",
     "SWEEP_DIRECTIONS_DEG",
     "direction_sweep",
+    "HEADING_OFFSETS_DEG",
+    "heading_response",
     "write_csv",
     "read_csv",
     "markdown_tables",
@@ -405,10 +407,11 @@ def make_tasks(cfg: EvalConfig) -> Task:
 
 
 def set_commands(env: LocomotionEnv, state, velocity: jnp.ndarray,
-                 direction: jnp.ndarray | float = 0.0, yaw: jnp.ndarray | float = 0.0):
+                 direction: jnp.ndarray | float = 0.0, yaw: jnp.ndarray | float = 0.0,
+                 heading: jnp.ndarray | float | None = None):
     """Give freshly reset robots a linear command of ``velocity`` m/s, ``direction`` rad to the
     left of where each one faces (default 0: straight ahead), with no yaw rate (with heading
-    commands: the spawn heading as the target heading).
+    commands: the spawn heading, or ``heading``, as the target heading).
 
     Writes ``W_command`` (in the mode's frame) and the command entries of the first observation
     (the environment recomputes the observation from ``W_command`` at every step after that).
@@ -420,6 +423,8 @@ def set_commands(env: LocomotionEnv, state, velocity: jnp.ndarray,
       direction: ``(N,)`` or scalar rad, in each robot's heading frame at spawn.
       yaw: ``(N,)`` or scalar rad, the robots' spawn headings (default 0: the evaluation
         environment's, ``spawn_yaw_range = 0``).
+      heading: ``(N,)`` or scalar rad (world frame), the target heading where the environment
+        has heading commands (default ``None``: hold ``yaw``); ignored without them.
 
     Returns:
       The state with the new commands.
@@ -432,7 +437,8 @@ def set_commands(env: LocomotionEnv, state, velocity: jnp.ndarray,
                  else B_command)
     if env.config.commands.heading is not None:
         # heading commands: the third entry is the target heading; hold the spawn heading
-        W_command = W_command.at[..., 2].set(jnp.broadcast_to(yaw, velocity.shape))
+        target = yaw if heading is None else commands_lib.wrap_angle(heading)
+        W_command = W_command.at[..., 2].set(jnp.broadcast_to(target, velocity.shape))
     seen = commands_lib.command_observation(
         commands_lib.resolve_heading(W_command, yaw, env.config.commands), yaw, mode)
     seen = seen * jnp.asarray(env.config.obs_scales.command, jnp.float32)
@@ -781,6 +787,112 @@ def _sweep_rollout(env, params, keys, direction, velocity, *, apply, num_steps) 
     return dict(path_m=path.sum(0).mean(), speed_along=along.sum() / count,
                 base_z=z.sum() / count, max_abs_action=amax.mean(),
                 survival=1.0 - failed.any(0).mean())
+
+
+HEADING_OFFSETS_DEG = (0, 45, 90, 135, 180, -90)
+"""Target headings of :func:`heading_response`, degrees to the left of the spawn heading."""
+
+
+def heading_response(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
+                     offsets_deg: Sequence[float] = HEADING_OFFSETS_DEG, *,
+                     num_robots: int = 16, duration_s: float = 8.0, velocity: float = 1.0,
+                     threshold_deg: float = 15.0, terrain_name: str = "smooth", level: int = 0,
+                     random_heading: bool = False, seed: int = 0) -> list[dict]:
+    """Whether a policy trained with heading commands turns to a new target heading (a
+    diagnostic of the heading habit, RESULTS.md; not the paper's protocol).
+
+    The robots of :func:`eval_env_config` spawn on one tile (facing +x, or a uniform heading
+    with ``random_heading``) and get, as after a command resample in training, a target heading
+    ``offset`` to the left of their spawn heading and ``velocity`` m/s along it (world frame,
+    held): at 180 degrees the command starts straight behind the robot and the heading command
+    says turn around. The yaw-rate command is ``clip(heading_gain * error)`` (:func:`jaxloco.
+    commands.resolve_heading`; 0.5/s and 1 rad/s in training), so a robot that follows it
+    exactly turns through 180 degrees to within 15 in about 5.3 s (1.1 s at the rate's limit,
+    then a 2 s time constant). Every offset uses the same robot keys; an episode that ends is
+    not followed past its end.
+
+    Args:
+      policy: a :class:`Policy` or a loader ``obs_example -> Policy``.
+      base: the run's environment config; its commands must have ``heading`` set.
+      offsets_deg: target headings, degrees counter-clockwise from the spawn heading.
+      num_robots: robots per offset.
+      duration_s: s simulated.
+      velocity: m/s along the target heading (0: turn on the spot).
+      threshold_deg: degrees; a robot has turned once its heading error is at most this.
+      terrain_name, level: the tile.
+      random_heading: spawn headings uniform in ``[-pi, pi]`` instead of 0.
+      seed: seed of the robots' keys.
+
+    Returns:
+      One dict per offset: ``offset_deg``; ``final_error_deg``, the mean absolute heading error
+      over the last second of the robots still walking (degrees; 0 when none is); ``turned``,
+      the fraction of robots whose error was at most ``threshold_deg`` at some step;
+      ``time_to_turn_s``, their mean first time to get there (s; ``nan`` when none did);
+      ``speed_along``, the mean velocity along the target heading over the last second (m/s);
+      ``survival``, the fraction of robots whose episode did not end by failure.
+
+    Raises:
+      ValueError: ``base`` has no heading commands, or ``duration_s`` is under 1 s.
+    """
+    if base.commands.heading is None:
+        raise ValueError("heading_response: argument 'base' must have heading commands "
+                         "(base.commands.heading set); got CommandConfig(heading=None), whose "
+                         "policies see a yaw rate and no target heading")
+    if not duration_s >= 1.0:
+        raise ValueError(f"heading_response: argument 'duration_s' must be >= 1 s (the final "
+                         f"error is a mean over the last second); got {duration_s!r}")
+    cfg = EvalConfig(terrains=(terrain_name,), levels=(level,), num_robots=num_robots,
+                     duration_s=duration_s, velocity=velocity, sweep_terrain=None,
+                     batch_size=num_robots, seed=seed, random_heading=random_heading)
+    env, _ = _eval_env(base, cfg)
+    policy = _resolve(policy, env)
+    keys = _robot_keys(seed, np.arange(num_robots))
+    rows = []
+    for deg in offsets_deg:
+        out = _heading_rollout(env, policy.params, keys, jnp.float32(np.deg2rad(deg)),
+                               jnp.float32(velocity), jnp.float32(np.deg2rad(threshold_deg)),
+                               apply=policy.apply, num_steps=env.config.max_episode_steps)
+        rows.append({"offset_deg": float(deg), **{k: float(v) for k, v in out.items()}})
+    return rows
+
+
+@functools.partial(jax.jit, static_argnames=("apply", "num_steps"))
+def _heading_rollout(env, params, keys, offset, velocity, threshold, *, apply,
+                     num_steps) -> dict:
+    """:func:`heading_response`'s rollout for one offset (rad), speed (m/s), threshold (rad)."""
+    n = keys.shape[0]
+    state = jax.vmap(env.reset_at)(keys, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
+    yaw0 = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
+    target = commands_lib.wrap_angle(yaw0 + offset)
+    state = set_commands(env, state, jnp.full(n, velocity, jnp.float32), offset, yaw0, target)
+    W_unit = jnp.stack([jnp.cos(target), jnp.sin(target)], axis=-1)
+    last = num_steps - max(1, round(1.0 / env.config.dt))
+
+    def accumulate(acc, t, state, action, alive):
+        del acc, action
+        yaw = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
+        error = jnp.abs(commands_lib.wrap_angle(target - yaw))
+        along = jnp.sum(state.data.qvel[:, :2] * W_unit, axis=-1)
+        # the state after the step that ends an episode is the next episode's spawn
+        walking = alive & (state.termination == 0) & (state.truncation == 0)
+        return None, (error, along, walking, alive & (state.termination > 0), t >= last)
+
+    _, (error, along, walking, failed, late) = _first_episode_scan(
+        env, apply, params, state, num_steps, accumulate, None)
+    reached = walking & (error <= threshold)  # (T, N)
+    turned = reached.any(0)
+    first = jnp.argmax(reached, axis=0).astype(jnp.float32) + 1.0  # steps, where turned
+    count = jnp.sum(turned)
+    end = walking & late[:, None]
+    ends = jnp.maximum(end.sum(), 1)
+    return dict(
+        final_error_deg=jnp.rad2deg(jnp.sum(jnp.where(end, error, 0.0)) / ends),
+        turned=turned.mean(),
+        time_to_turn_s=jnp.where(count > 0, jnp.sum(jnp.where(turned, first, 0.0))
+                                 / jnp.maximum(count, 1) * env.config.dt, jnp.nan),
+        speed_along=jnp.sum(jnp.where(end, along, 0.0)) / ends,
+        survival=1.0 - failed.any(0).mean(),
+    )
 
 
 # --------------------------------------------------------------------------------------------

@@ -185,6 +185,30 @@ def test_a_policy_that_ignores_commands_moves_the_same_whatever_the_direction(ca
         assert 0.2 < r["base_z"] < 0.45  # standing on its legs
 
 
+def test_a_policy_that_does_not_move_keeps_the_heading_error_it_was_given():
+    """heading_response's law: the standing policy never turns, so each robot's heading error
+    stays the offset it was commanded (to the drift of settling on its legs); the zero offset
+    counts as turned from the first step."""
+    rows = ev.heading_response(ev.constant_policy("zero"), EnvConfig(), (0, 90, -150),
+                               num_robots=2, duration_s=1.0)
+    assert [r["offset_deg"] for r in rows] == [0.0, 90.0, -150.0]
+    zero, left, behind = rows
+    assert zero["turned"] == 1.0 and zero["final_error_deg"] < 3.0
+    np.testing.assert_allclose(zero["time_to_turn_s"], EnvConfig().dt)
+    for r, offset in ((left, 90.0), (behind, 150.0)):
+        assert r["turned"] == 0.0 and np.isnan(r["time_to_turn_s"])
+        assert abs(r["final_error_deg"] - offset) < 3.0
+        assert r["survival"] == 1.0 and abs(r["speed_along"]) < 0.1
+
+
+def test_heading_response_refuses_a_run_without_heading_commands():
+    base = dataclasses.replace(EnvConfig(), commands=commands.CommandConfig())
+    with pytest.raises(ValueError, match="argument 'base' must have heading commands"):
+        ev.heading_response(ev.constant_policy("zero"), base)
+    with pytest.raises(ValueError, match="argument 'duration_s' must be >= 1 s"):
+        ev.heading_response(ev.constant_policy("zero"), EnvConfig(), duration_s=0.5)
+
+
 def test_the_rollout_takes_the_terrain_as_an_argument_not_a_constant():
     """The compiled rollout reads the heightfield from its inputs: no constant in its program is
     anywhere near the grid's size (closing over the environment baked it in as one)."""

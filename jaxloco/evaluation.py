@@ -760,8 +760,10 @@ def direction_sweep(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
 def _accumulate_sweep(W_unit, half: int, dt: float):
     def accumulate(acc, t, state, action, alive):
         v = state.data.qvel[:, :2]
-        late = (t >= half) & alive
-        out = (jnp.where(alive, jnp.linalg.norm(v, axis=-1) * dt, 0.0),
+        # the state after the step that ends an episode is the next episode's spawn: not counted
+        walking = alive & (state.termination == 0) & (state.truncation == 0)
+        late = (t >= half) & walking
+        out = (jnp.where(walking, jnp.linalg.norm(v, axis=-1) * dt, 0.0),
                jnp.where(late, jnp.sum(v * W_unit, axis=-1), 0.0),
                jnp.where(late, state.data.qpos[:, 2], 0.0), late.astype(jnp.float32),
                jnp.max(jnp.abs(action), axis=-1))
@@ -832,7 +834,8 @@ def heading_response(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
       ``survival``, the fraction of robots whose episode did not end by failure.
 
     Raises:
-      ValueError: ``base`` has no heading commands, or ``duration_s`` is under 1 s.
+      ValueError: ``base`` has no heading commands, ``duration_s`` is under 1 s, or
+        ``velocity`` is negative or not finite.
     """
     if base.commands.heading is None:
         raise ValueError("heading_response: argument 'base' must have heading commands "
@@ -841,9 +844,15 @@ def heading_response(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
     if not duration_s >= 1.0:
         raise ValueError(f"heading_response: argument 'duration_s' must be >= 1 s (the final "
                          f"error is a mean over the last second); got {duration_s!r}")
+    if not (math.isfinite(velocity) and velocity >= 0):
+        raise ValueError(f"heading_response: argument 'velocity' must be >= 0 m/s and finite; "
+                         f"got {velocity!r}")
+    # the environment's own command range is never sampled here (set_commands overwrites the
+    # spawn's command), so a standing probe builds it with a nominal 1 m/s
     cfg = EvalConfig(terrains=(terrain_name,), levels=(level,), num_robots=num_robots,
-                     duration_s=duration_s, velocity=velocity, sweep_terrain=None,
-                     batch_size=num_robots, seed=seed, random_heading=random_heading)
+                     duration_s=duration_s, velocity=velocity if velocity > 0 else 1.0,
+                     sweep_terrain=None, batch_size=num_robots, seed=seed,
+                     random_heading=random_heading)
     env, _ = _eval_env(base, cfg)
     policy = _resolve(policy, env)
     keys = _robot_keys(seed, np.arange(num_robots))

@@ -207,6 +207,8 @@ def test_heading_response_refuses_a_run_without_heading_commands():
         ev.heading_response(ev.constant_policy("zero"), base)
     with pytest.raises(ValueError, match="argument 'duration_s' must be >= 1 s"):
         ev.heading_response(ev.constant_policy("zero"), EnvConfig(), duration_s=0.5)
+    with pytest.raises(ValueError, match="argument 'velocity' must be >= 0 m/s"):
+        ev.heading_response(ev.constant_policy("zero"), EnvConfig(), velocity=-1.0)
 
 
 def test_the_rollout_takes_the_terrain_as_an_argument_not_a_constant():

@@ -262,6 +262,7 @@ class EnvMetrics(NamedTuple):
     power: jnp.ndarray
     command_ahead: jnp.ndarray
     command_behind: jnp.ndarray
+    heading_error: jnp.ndarray
 
 
 @struct.dataclass
@@ -554,6 +555,7 @@ class LocomotionEnv:
             power=zero,
             command_ahead=zero,
             command_behind=zero,
+            heading_error=zero,
         )
         return EnvState(
             data=data,
@@ -823,8 +825,14 @@ class LocomotionEnv:
     def _metrics(self, m: Measurements, state, weighted, distance, done, tau) -> EnvMetrics:
         """The step's ``EnvMetrics`` (``state``: the state the step started from)."""
         b = m.base
-        # the probe of the heading habit: is the command within 45 degrees of the robot's +x?
+        # the probes of the heading habit: is the command within 45 degrees of the robot's +x?
+        # how far (rad) is the robot from its target heading (0 without heading commands)?
         ahead, behind = commands.command_direction_flags(b.B_command[:2])
+        heading_error = (
+            jnp.abs(commands.wrap_angle(state.W_command[2] - b.yaw))
+            if self.config.commands.heading is not None
+            else jnp.float32(0.0)
+        )
         return EnvMetrics(
             reward_terms=weighted,
             terrain_level=state.terrain_level.astype(jnp.float32),
@@ -836,6 +844,7 @@ class LocomotionEnv:
             power=jnp.sum(jnp.abs(tau * b.qd)),
             command_ahead=ahead.astype(jnp.float32),
             command_behind=behind.astype(jnp.float32),
+            heading_error=heading_error,
         )
 
     def _auto_reset(self, k_episode, k_level, prev: EnvState, nxt: EnvState, done, distance):

@@ -158,7 +158,8 @@ def test_a_robot_turning_in_place_sees_its_world_command_rotate(env, fns, start)
 
 def test_heading_commands_turn_the_robot_towards_its_target_heading():
     """With heading commands the observed yaw-rate command is 0.5 x the wrapped heading error
-    after the step (legged_gym's rule), whatever the stored third entry was before."""
+    after the step (legged_gym's rule), whatever the stored third entry was before; the step's
+    ``heading_error`` metric is the size of that error."""
     cfg = env_lib.EnvConfig(terrain=terrain.TEST,
                             commands=commands.CommandConfig(heading=(-np.pi, np.pi)))
     henv = env_lib.LocomotionEnv(cfg, terrain_key=0)
@@ -178,6 +179,8 @@ def test_heading_commands_turn_the_robot_towards_its_target_heading():
     want = np.clip(0.5 * err, -1.0, 1.0)
     np.testing.assert_allclose(np.asarray(observed), want, atol=1e-3)
     assert want[2] < 0 < want[3]  # 3.6 rad to the left is 2.7 rad to the right
+    # the training metric of the heading habit: the absolute wrapped error, rad
+    np.testing.assert_allclose(np.asarray(s.metrics.heading_error), np.abs(err), atol=1e-3)
 
 
 def test_curriculum_levels_move_both_ways(env, fns, start):
@@ -272,8 +275,10 @@ def test_the_step_reproduces_its_golden_values(fns, start):
     (``_measure``, ``_reward_terms``, ``_termination``, ``_auto_reset``; the golden file was
     written by this test at commit aac63f6, with ``JAXLOCO_WRITE_GOLDEN=<path>``, and again
     after commit 63551c2 gave level 0 of S+R, S+SU and S+SD their narrow-gap floor: then only
-    the robots on those three terrains, 12-14 of 15, differed from it). On this CPU
-    they agreed bit for bit; the tolerance leaves room for another XLA build or CPU. The height
+    the robots on those three terrains, 12-14 of 15, differed from it; the ``heading_error``
+    metric was added to it later, every other value kept, which the new step matched within
+    the tolerances below, 2 x 1e-6 relative at most). The earlier splits agreed with it bit
+    for bit on this CPU; the tolerance leaves room for another XLA build or CPU. The height
     scan gets a wider one: a scan point on a step edge turns a rounding-sized change of the base
     position into a height change scaled by the edge's slope (on another CPU, 2 of 2805 heights
     moved by 6e-5 m after three steps); a split that changed what the step computes would move

@@ -65,6 +65,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="s, the robot's action delay (default 0: acts at once)")
     p.add_argument("--random-heading", action="store_true",
                    help="spawn at uniform headings, still commanded along world +x")
+    p.add_argument("--spawn-heading", type=float, default=d.spawn_heading_deg,
+                   help="degrees; spawn facing this way and hold it, still commanded along "
+                        "world +x (180: the protocol walked backwards)")
     p.add_argument("--out", type=Path)
     p.add_argument("--gif", action="store_true", help="also render rollout.gif of one robot")
     p.add_argument("--gif-terrain", default="stones", help="the GIF's terrain (default stones)")
@@ -96,7 +99,7 @@ def eval_config(args) -> ev.EvalConfig:
         sweep_levels=tuple(args.sweep_levels) if args.sweep_levels else None,
         batch_size=args.batch_size, seed=args.seed, terrain_seed=args.terrain_seed,
         observation_noise=args.noise, action_delay_s=args.action_delay,
-        random_heading=args.random_heading,
+        random_heading=args.random_heading, spawn_heading_deg=args.spawn_heading,
     )
 
 

@@ -37,6 +37,7 @@ which the last three entries carry.
 from __future__ import annotations
 
 import dataclasses
+import math
 from types import MappingProxyType
 from typing import Literal, NamedTuple, get_args
 
@@ -146,7 +147,10 @@ class EnvConfig:
         ``leg_radius`` of the ground. With leg geoms, MJX's contacts are counted.
       leg_radius: m, radius of the legs for the terrain-array collision test.
       spawn_xy_range: m, spawn offset from the tile centre, uniform in ``[-r, r]^2``.
-      spawn_yaw_range: rad, spawn heading uniform in ``[-r, r]`` (0: facing world +x).
+      spawn_yaw_range: rad, spawn heading uniform in ``[c - r, c + r]`` around ``spawn_yaw``
+        ``c`` (0 and 0: facing world +x).
+      spawn_yaw: rad, the centre of the spawn headings (world frame; 0 in training, where the
+        range is a whole turn; the evaluation's ``EvalConfig.spawn_heading_deg``).
       trunk_contact_grid: ``(nx, ny)`` test points over the trunk box's underside (and its 4
         top corners) for base contact: the base touches the terrain when any point is below it.
         The trunk does not collide physically (``terrain_collision``), so this is the
@@ -182,6 +186,7 @@ class EnvConfig:
     leg_radius: float = 0.02
     spawn_xy_range: float = 0.5
     spawn_yaw_range: float = float(np.pi)
+    spawn_yaw: float = 0.0
     trunk_contact_grid: tuple[int, int] = (5, 3)
     base_height_reference: BaseHeightReference = "feet"
     action_clip: float = 100.0
@@ -231,6 +236,9 @@ class EnvConfig:
                 f"action_history_len={self.action_history_len} holds {max_delay} "
                 f"({max_delay * self.sim_dt:g} s): raise 'action_history_len'"
             )
+        if not math.isfinite(self.spawn_yaw):
+            raise ValueError(f"EnvConfig: argument 'spawn_yaw' must be a finite angle in rad; "
+                             f"got {self.spawn_yaw!r}")
         nx, ny = self.trunk_contact_grid
         if nx < 2 or ny < 2:
             raise ValueError(
@@ -482,7 +490,7 @@ class LocomotionEnv:
         r = cfg.spawn_xy_range
         xy = origin[:2] + jax.random.uniform(k_xy, (2,), minval=-r, maxval=r)
         ry = cfg.spawn_yaw_range
-        yaw = jax.random.uniform(k_yaw, (), minval=-ry, maxval=ry)
+        yaw = cfg.spawn_yaw + jax.random.uniform(k_yaw, (), minval=-ry, maxval=ry)
         ground = terrain_lib.sample_heights(self.grid, xy)
         pos = jnp.concatenate([xy, (ground + rc.start_height)[None]])
         quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])

@@ -118,6 +118,11 @@ class EvalConfig:
         ``-yaw`` in the robot's frame, a sideways or backwards walk for many robots) with no yaw
         rate. Not the paper's protocol (which walks ahead): a
         test of the global velocity commands the policy was trained to track.
+      spawn_heading_deg: degrees (world frame, counter-clockwise from +x), the heading every
+        robot spawns with and holds (without ``random_heading``); the command stays along
+        world +x, the column's walking direction. 0 (default): the paper's protocol, straight
+        ahead; 180: the same walk backwards, 90: sideways to the right. A diagnostic of which
+        way the policy learned to cross terrain.
     """
 
     terrains: tuple[str, ...] = terrain_lib.TRAINING_TYPES + terrain_lib.OOD_TYPES
@@ -136,6 +141,7 @@ class EvalConfig:
     observation_noise: bool = False
     action_delay_s: float = 0.0
     random_heading: bool = False
+    spawn_heading_deg: float = 0.0
 
     def __post_init__(self) -> None:
         unknown = [t for t in self.terrains + ((self.sweep_terrain,) if self.sweep_terrain else ())
@@ -150,6 +156,9 @@ class EvalConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"EvalConfig: argument '{name}' must be > 0; "
                                  f"got {getattr(self, name)!r}")
+        if not math.isfinite(self.spawn_heading_deg):
+            raise ValueError(f"EvalConfig: argument 'spawn_heading_deg' must be finite; "
+                             f"got {self.spawn_heading_deg!r}")
         if not self.action_delay_s >= 0:
             raise ValueError(f"EvalConfig: argument 'action_delay_s' must be >= 0 s; "
                              f"got {self.action_delay_s!r}")
@@ -256,7 +265,8 @@ def load_policy(run_dir: str | Path, obs_example=None, step: int | None = None,
 def eval_env_config(base: EnvConfig, cfg: EvalConfig) -> EnvConfig:
     """``base`` (a run's environment) set up for evaluation.
 
-    Facing +x (``spawn_yaw_range = 0``), no domain randomization but the action delay
+    Facing +x (``spawn_yaw_range = 0``; ``cfg.spawn_heading_deg`` turns it), no domain
+    randomization but the action delay
     ``cfg.action_delay_s``, no observation noise (unless ``cfg.observation_noise``), episodes of
     ``cfg.duration_s``, the command fixed at ``(cfg.velocity, 0, 0)`` and never resampled within
     the episode, ``cfg.terrain`` tiles. A policy trained with heading commands keeps them:
@@ -281,6 +291,7 @@ def eval_env_config(base: EnvConfig, cfg: EvalConfig) -> EnvConfig:
     return dataclasses.replace(
         base,
         spawn_yaw_range=0.0,
+        spawn_yaw=math.radians(cfg.spawn_heading_deg),
         randomization=dataclasses.replace(
             NO_RANDOMIZATION,
             action_delay_s=(cfg.action_delay_s, cfg.action_delay_s) if cfg.action_delay_s else None,
@@ -510,9 +521,9 @@ def _protocol_commands(env, state, velocity: jnp.ndarray):
     (the column's walking direction) whatever the spawn heading, holding that heading (no yaw
     rate while it is held): straight ahead for robots facing +x, at an angle with
     ``EvalConfig.random_heading``. The spawn yaw is read
-    only when headings vary (``spawn_yaw_range``; the tests' toy environments have no MuJoCo
-    state)."""
-    if not getattr(env.config, "spawn_yaw_range", 0.0):
+    only when headings vary or are turned (``spawn_yaw_range``, ``spawn_yaw``; the tests' toy
+    environments have no MuJoCo state)."""
+    if not (getattr(env.config, "spawn_yaw_range", 0.0) or getattr(env.config, "spawn_yaw", 0.0)):
         return set_commands(env, state, velocity)
     yaw0 = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
     return set_commands(env, state, velocity, -yaw0, yaw0)
@@ -653,7 +664,7 @@ def _eval_env(base: EnvConfig, cfg: EvalConfig) -> tuple[LocomotionEnv, Task]:
     grid = build_eval_grid(jax.random.PRNGKey(cfg.terrain_seed), cfg.terrain, task.columns,
                            _rows_needed(cfg, env_cfg.spawn_xy_range))
     if cfg.random_heading:
-        env_cfg = dataclasses.replace(env_cfg, spawn_yaw_range=math.pi)
+        env_cfg = dataclasses.replace(env_cfg, spawn_yaw_range=math.pi, spawn_yaw=0.0)
     return LocomotionEnv(env_cfg, grid=grid), task
 
 

@@ -315,6 +315,32 @@ def test_random_heading_robots_face_anywhere_and_are_commanded_along_world_x():
     np.testing.assert_allclose(rate, 0.0, atol=1e-6)
 
 
+def test_a_spawn_heading_of_180_degrees_walks_the_protocol_backwards():
+    """``EvalConfig.spawn_heading_deg``: every robot faces the given heading and is commanded
+    along world +x, which is straight behind it at 180 degrees; the target heading is the spawn
+    heading. ``random_heading`` overrides it with uniform headings."""
+    from jaxloco import frames
+
+    cfg = dataclasses.replace(SMALL, spawn_heading_deg=180.0, num_robots=4)
+    env, _ = ev._eval_env(EnvConfig(), cfg)
+    n = 4
+    zeros = jnp.zeros(n, jnp.int32)
+    state = jax.vmap(env.reset_at)(jax.random.split(jax.random.PRNGKey(0), n), zeros, zeros)
+    yaw = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
+    np.testing.assert_allclose(np.abs(np.asarray(yaw)), np.pi, atol=1e-5)
+    state = ev._protocol_commands(env, state, jnp.ones(n))
+    np.testing.assert_allclose(state.W_command[:, :2], np.tile([1.0, 0.0], (n, 1)), atol=1e-6)
+    B_command = commands.world_to_local_command(state.W_command, yaw)
+    np.testing.assert_allclose(B_command[:, :2], np.tile([-1.0, 0.0], (n, 1)), atol=1e-5)
+    rate = commands.resolve_heading(state.W_command, yaw, env.config.commands)[:, 2]
+    np.testing.assert_allclose(rate, 0.0, atol=1e-6)
+    anywhere = dataclasses.replace(cfg, random_heading=True)
+    assert ev.eval_env_config(EnvConfig(), anywhere).spawn_yaw == pytest.approx(np.pi)
+    assert ev._eval_env(EnvConfig(), anywhere)[0].config.spawn_yaw == 0.0
+    with pytest.raises(ValueError, match="argument 'spawn_heading_deg' must be finite"):
+        dataclasses.replace(SMALL, spawn_heading_deg=float("nan"))
+
+
 def test_the_evaluation_keeps_the_heading_commands_the_policy_was_trained_with():
     """The law: a robot that turns ``delta`` away from its spawn heading is commanded back at
     ``-heading_gain x delta`` (legged_gym's play); without heading commands the rate stays 0."""

@@ -820,7 +820,7 @@ def heading_response(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
     held): at 180 degrees the command starts straight behind the robot and the heading command
     says turn around. The yaw-rate command is ``clip(heading_gain * error)`` (:func:`jaxloco.
     commands.resolve_heading`; 0.5/s and 1 rad/s in training), so a robot that follows it
-    exactly turns through 180 degrees to within 15 in about 5.3 s (1.1 s at the rate's limit,
+    exactly turns through 180 degrees to within 15 in about 5.2 s (1.1 s at the rate's limit,
     then a 2 s time constant). Every offset uses the same robot keys; an episode that ends is
     not followed past its end.
 

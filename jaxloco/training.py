@@ -648,7 +648,9 @@ def _read_metrics(path: Path) -> tuple[list[dict], int]:
 
 def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
     """``learning_curve.png`` vs env steps: mean reward per step, mean length of the episodes that
-    ended (steps), and the mean terrain level where it changes (a one-level terrain has none).
+    ended (steps), the mean terrain level where it changes (a one-level terrain has none), and
+    with heading commands the mean heading error (degrees; about 90 for robots that ignore
+    their target headings, 0 for robots that hold them).
 
     Builds a ``matplotlib.figure.Figure`` directly: no pyplot, so the caller's backend and
     figures are left alone.
@@ -664,10 +666,13 @@ def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
     levels = [r.get("env/terrain_level", np.nan) for r in rows]
     if np.nanmax(levels, initial=0.0) != np.nanmin(levels, initial=0.0):
         panels.append(("env/terrain_level", "mean terrain level"))
+    if np.nanmax([r.get("env/heading_error", np.nan) for r in rows], initial=0.0) > 0:
+        panels.append(("env/heading_error", "mean heading error (deg)"))
     fig = Figure(figsize=(4.5 * len(panels), 3.2), layout="constrained")
     axes = fig.subplots(1, len(panels))
     for ax, (key, label) in zip(axes, panels, strict=True):
-        ax.plot(x, [r.get(key, np.nan) for r in rows])
+        scale = np.rad2deg(1.0) if key == "env/heading_error" else 1.0
+        ax.plot(x, [r.get(key, np.nan) * scale for r in rows])
         ax.set_ylabel(label)
         ax.set_xlabel("environment steps")
         ax.grid(alpha=0.3)

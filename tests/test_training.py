@@ -456,3 +456,23 @@ def test_init_carry_starts_each_robot_on_its_saved_tile():
                  {"curriculum": {"terrain_type": types.tolist(), "terrain_level": [0, 0, 0, 3]}}):
         assert training._saved_tiles(meta, cfg, num_levels=3, num_types=6) is None
     assert training.curriculum_of(carry._replace(env_state=object())) is None
+
+
+def test_the_learning_curve_gains_a_heading_panel_where_the_run_has_heading_errors(tmp_path):
+    """One panel per curve, 450 px wide each: the heading error is drawn only where the run
+    logged a non-zero one (heading commands), the terrain level only where it changed."""
+    def width(rows, name):
+        metrics = tmp_path / f"{name}.jsonl"
+        metrics.write_text("".join(json.dumps(r) + "\n" for r in rows))
+        training._plot_learning_curve(metrics, tmp_path / f"{name}.png")
+        header = (tmp_path / f"{name}.png").read_bytes()[:24]
+        assert header[:4] == b"\x89PNG"
+        return int.from_bytes(header[16:20], "big")
+
+    rows = [{"iteration": i, "env_steps": 100 * i, "reward/total": 0.01 * i,
+             "episode/length": 10.0 * i, "env/terrain_level": 0.0, "env/heading_error": 0.0}
+            for i in range(5)]
+    plain = width(rows, "plain")
+    turned = width([dict(r, **{"env/heading_error": 1.5 - 0.1 * r["iteration"]}) for r in rows],
+                   "heading")
+    assert (plain, turned) == (900, 1350)

@@ -501,6 +501,12 @@ def _first_episode_scan(env, apply, params, state, num_steps: int, accumulate, a
     return acc, outs
 
 
+def _walking(state, active):
+    """``(N,)`` bool: the robots of ``active`` whose state after this step still belongs to their
+    first episode (after the step that ends an episode the state is the next episode's spawn)."""
+    return active & (state.termination == 0) & (state.truncation == 0)
+
+
 def _accumulate_outcome(acc: RobotOutcome, t, state, action, active):
     del t, action
     m = state.metrics
@@ -771,8 +777,7 @@ def direction_sweep(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
 def _accumulate_sweep(W_unit, half: int, dt: float):
     def accumulate(acc, t, state, action, alive):
         v = state.data.qvel[:, :2]
-        # the state after the step that ends an episode is the next episode's spawn: not counted
-        walking = alive & (state.termination == 0) & (state.truncation == 0)
+        walking = _walking(state, alive)
         late = (t >= half) & walking
         out = (jnp.where(walking, jnp.linalg.norm(v, axis=-1) * dt, 0.0),
                jnp.where(late, jnp.sum(v * W_unit, axis=-1), 0.0),
@@ -893,8 +898,7 @@ def _heading_rollout(env, params, keys, offset, velocity, threshold, *, apply,
         yaw = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
         error = jnp.abs(commands_lib.wrap_angle(target - yaw))
         along = jnp.sum(state.data.qvel[:, :2] * W_unit, axis=-1)
-        # the state after the step that ends an episode is the next episode's spawn
-        walking = alive & (state.termination == 0) & (state.truncation == 0)
+        walking = _walking(state, alive)
         return None, (error, along, walking, alive & (state.termination > 0), t >= last)
 
     _, (error, along, walking, failed, late) = _first_episode_scan(

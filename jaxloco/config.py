@@ -87,7 +87,10 @@ class TrainConfig:
         fine-tuning stage"; 1: from the first iteration.
       random_episode_start: start each robot's first episode at a random step count in
         ``[0, episode length)`` (legged_gym's ``init_at_random_ep_len``), so that time-outs,
-        command resampling and curriculum moves do not happen to every robot at once.
+        command resampling and curriculum moves do not happen to every robot at once. Robots
+        that fall within a few steps of each other (all of them, early in training) start their
+        next episodes together again; their commands still resample apart, each on a clock with
+        a random phase (``EnvState.resample_phase``).
     """
 
     num_envs: int = 4096

@@ -293,6 +293,12 @@ class EnvState:
       terrain_type, terrain_level: ``()`` int32, the robot's tile in the curriculum grid.
       W_start_xy: ``(2,)`` m, where the episode started.
       step_count: ``()`` int32, control steps into the episode.
+      resample_phase: ``()`` int32, control steps; the command is resampled where
+        ``step_count + resample_phase`` is a multiple of the resampling period. 0 after
+        :meth:`~LocomotionEnv.reset` (the first command lasts ``resampling_time``, as the
+        evaluation needs); uniform in ``[0, period)`` after an automatic reset, so that robots
+        whose episodes end together (early in training, all of them fall within a few steps of
+        each other) do not resample their commands together from then on.
       key: the robot's PRNG key.
       metrics: ``EnvMetrics`` of the step that led here.
     """
@@ -312,6 +318,7 @@ class EnvState:
     terrain_level: jnp.ndarray
     W_start_xy: jnp.ndarray
     step_count: jnp.ndarray
+    resample_phase: jnp.ndarray
     key: jax.Array
     metrics: EnvMetrics
 
@@ -439,6 +446,12 @@ class LocomotionEnv:
         self._legs_collide = any(
             part in robot.TERRAIN_COLLISION[config.terrain_collision] for part in ("thigh", "knee")
         )
+
+    @property
+    def _resample_period(self) -> int:
+        """Control steps between two command resamples of one robot."""
+        cfg = self.config
+        return max(1, int(round(cfg.commands.resampling_time / cfg.dt)))
 
     def without_randomization(self) -> LocomotionEnv:
         """This environment with the nominal robot and exact observations (same terrain and
@@ -581,6 +594,7 @@ class LocomotionEnv:
             terrain_level=ep.terrain_level,
             W_start_xy=ep.W_start_xy,
             step_count=jnp.int32(0),
+            resample_phase=jnp.int32(0),
             key=k_next,
             metrics=metrics,
         )
@@ -764,7 +778,7 @@ class LocomotionEnv:
         done = termination | truncation
 
         # within the episode: the command's resampling clock, pushes
-        resample = (step_count % int(round(cfg.commands.resampling_time / cfg.dt))) == 0
+        resample = ((step_count + state.resample_phase) % self._resample_period) == 0
         W_command = commands.resample_where(k_cmd, state.W_command, resample, cfg.commands)
         push_force, push_left, kick, kick_vel = self._update_push(k_push, k_pushf, state)
         qpos = data.qpos
@@ -902,6 +916,12 @@ class LocomotionEnv:
             terrain_level=pick(new_level, nxt.terrain_level),
             W_start_xy=pick(ep.W_start_xy, nxt.W_start_xy),
             step_count=pick(0, nxt.step_count),
+            resample_phase=pick(
+                jax.random.randint(
+                    jax.random.fold_in(k_episode, 1), (), 0, self._resample_period, jnp.int32
+                ),
+                nxt.resample_phase,
+            ),
         )
 
     def _ground_under_robot(self, qpos, yaw, W_feet, in_contact) -> jnp.ndarray:

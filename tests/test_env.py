@@ -211,6 +211,35 @@ def test_curriculum_levels_move_both_ways(env, fns, start):
     assert bool(jnp.all(jnp.where(ended, s.step_count == 0, True)))
 
 
+def test_commands_resample_on_each_robots_own_clock(env, fns, start):
+    """Law: a robot's command is resampled exactly where ``step_count + resample_phase`` reaches a
+    multiple of the resampling period, and robots whose episodes end at the same step draw
+    different phases, so they do not resample together afterwards."""
+    _, step = fns
+    n = NUM_ROBOTS
+    period = env._resample_period
+    assert period > 8
+    assert bool(jnp.all(start.resample_phase == 0))  # reset: the first command lasts a period
+    phase = jnp.arange(n, dtype=jnp.int32) % 7
+    due = jnp.arange(n) % 2 == 0
+    # after the step's +1: due robots reach a multiple of the period, the others one step past it
+    s = _with(start, step_count=jnp.where(due, period - 1 - phase, period - phase),
+              resample_phase=phase)
+    s2 = step(s, jnp.zeros((n, 12)))
+    kept = np.asarray((s2.termination == 0) & (s2.truncation == 0))
+    assert kept.sum() >= n - 2
+    changed = np.asarray(jnp.any(s2.W_command != s.W_command, axis=-1))
+    np.testing.assert_array_equal(changed[kept], np.asarray(due)[kept])
+    # every robot times out at this step: their new phases are spread over the period
+    last = env.config.max_episode_steps - 1
+    s3 = step(_with(start, step_count=jnp.full(n, last, jnp.int32)), jnp.zeros((n, 12)))
+    ended = np.asarray(s3.truncation + s3.termination > 0)
+    phases = np.asarray(s3.resample_phase)[ended]
+    assert ended.sum() >= n - 2
+    assert np.all((phases >= 0) & (phases < period))
+    assert len(set(phases.tolist())) > ended.sum() // 2
+
+
 def test_reward_terms_sum_to_the_reward(env, fns, start):
     _, step = fns
     s = step(start, 0.3 * jnp.ones((NUM_ROBOTS, 12)))

@@ -119,6 +119,11 @@ class PPOConfig:
       normalize_observations: keep running statistics and normalise ``normalized_fields``.
       normalized_fields: vector fields of the observation NamedTuple to normalise (per last axis).
       obs_clip: clip of the normalised fields (10).
+      grad_chunks: split each minibatch into this many equal slices whose gradients are
+        computed one after another and averaged (1: the whole minibatch at once). The step is the
+        same up to float rounding (the gradient of a mean is the mean of the slices' gradients);
+        only the memory the backward pass holds shrinks, about ``1 / grad_chunks``: the paper's
+        encoder at 4096 robots needs ~25 GB in one piece, more than most CPUs' memory.
     """
 
     clip_param: float = 0.2
@@ -141,6 +146,7 @@ class PPOConfig:
     normalize_observations: bool = True
     normalized_fields: tuple[str, ...] = ("proprio", "privileged")
     obs_clip: float = 10.0
+    grad_chunks: int = 1
 
     @classmethod
     def for_stage(cls, stage: int, **overrides) -> PPOConfig:
@@ -474,7 +480,8 @@ def _check_config(cfg: PPOConfig) -> None:
             f"{cfg.advantage_normalization!r}; expected 'batch', 'minibatch' or 'none'"
         )
     for name in ("learning_rate", "adam_eps", "num_epochs", "num_minibatches", "max_grad_norm",
-                 "lr_min", "lr_max", "lr_factor", "desired_kl", "clip_param", "obs_clip"):
+                 "lr_min", "lr_max", "lr_factor", "desired_kl", "clip_param", "obs_clip",
+                 "grad_chunks"):
         _validate.positive(fn, f"config.{name}", getattr(cfg, name))
 
 
@@ -570,9 +577,8 @@ def make_ppo(network: Any, config: PPOConfig | None = None) -> PPO:
     def loss_fn(params, mb: _Batch):
         mean, log_std, value = network.apply(params, mb.obs)
         log_prob = gaussian_log_prob(mean, log_std, mb.action)
-        adv = _normalize_adv(mb.advantage) if cfg.advantage_normalization == "minibatch" \
-            else mb.advantage
-        pg_loss, clip_fraction = surrogate_loss(log_prob, mb.log_prob, adv, cfg.clip_param)
+        pg_loss, clip_fraction = surrogate_loss(log_prob, mb.log_prob, mb.advantage,
+                                                cfg.clip_param)
         v_loss = value_loss(value, mb.value, mb.returns, cfg.clip_param, cfg.clip_value_loss)
         entropy = jnp.mean(gaussian_entropy(log_std))
         loss = pg_loss + cfg.value_coef * v_loss - cfg.entropy_coef * entropy
@@ -582,9 +588,27 @@ def make_ppo(network: Any, config: PPOConfig | None = None) -> PPO:
 
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
+    def chunked_grad(params, mb: _Batch):
+        """``grad_fn`` over ``cfg.grad_chunks`` equal slices of ``mb``, averaged."""
+        k = cfg.grad_chunks
+        if k == 1:
+            return grad_fn(params, mb)
+        chunks = jax.tree.map(lambda x: x.reshape(k, x.shape[0] // k, *x.shape[1:]), mb)
+
+        def add(acc, chunk):
+            out = grad_fn(params, chunk)
+            return jax.tree.map(jnp.add, acc, out), None
+
+        shapes = jax.eval_shape(grad_fn, params, jax.tree.map(lambda x: x[0], chunks))
+        zero = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+        total, _ = jax.lax.scan(add, zero, chunks)
+        return jax.tree.map(lambda x: x / k, total)
+
     def minibatch_step(carry, mb: _Batch):
         params, opt_state, lr = carry
-        (loss, aux), grads = grad_fn(params, mb)
+        if cfg.advantage_normalization == "minibatch":  # over the whole minibatch, not a slice
+            mb = mb._replace(advantage=_normalize_adv(mb.advantage))
+        (loss, aux), grads = chunked_grad(params, mb)
         if cfg.schedule == "adaptive":
             lr = adaptive_learning_rate(lr, aux.kl, cfg.desired_kl, cfg.lr_factor, cfg.lr_min,
                                         cfg.lr_max)
@@ -597,10 +621,11 @@ def make_ppo(network: Any, config: PPOConfig | None = None) -> PPO:
         t, b = _check_rollout(rollout)
         n = t * b
         m = cfg.num_minibatches
-        if n % m:
+        if n % (m * cfg.grad_chunks):
             raise ValueError(
                 f"PPO.update: argument 'rollout' holds T x B = {t} x {b} = {n} samples, not "
-                f"divisible by config.num_minibatches = {m}"
+                f"divisible by config.num_minibatches x config.grad_chunks = {m} x "
+                f"{cfg.grad_chunks}"
             )
         obs = normalize(state, rollout.obs)
         advantage, returns = gae(rollout.reward, rollout.value, rollout.termination,

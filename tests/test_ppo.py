@@ -340,6 +340,26 @@ def test_update_steps_the_learning_rate_once_per_minibatch(offset, factor):
     np.testing.assert_allclose(m.kl, offset**2, rtol=0.05)
 
 
+@pytest.mark.parametrize("chunks", [2, 4])
+@pytest.mark.parametrize("advantage_normalization", ["batch", "minibatch"])
+def test_gradient_of_a_mean_is_the_mean_of_its_slices_gradients(chunks, advantage_normalization):
+    # Splitting each minibatch into `chunks` slices only bounds the backward pass's memory: the
+    # update (parameters, Adam moments, learning rate, every metric) is the unsplit one up to
+    # float rounding, also where advantages are normalised per minibatch (over the whole
+    # minibatch, not per slice).
+    kw = dict(num_epochs=2, num_minibatches=2, advantage_normalization=advantage_normalization)
+    whole, split = _tiny(**kw), _tiny(grad_chunks=chunks, **kw)
+    state = whole.init(jax.random.key(0), _obs(np.zeros((4, 6), np.float32)))
+    rollout = _random_rollout(whole, state, t_len=8, b_len=8, seed=5)
+    want, want_m = jax.jit(whole.update)(state, rollout, jax.random.key(2))
+    got, got_m = jax.jit(split.update)(state, rollout, jax.random.key(2))
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=2e-4, atol=1e-6), got, want)
+    for name, a, b in zip(want_m._fields, got_m, want_m, strict=True):
+        np.testing.assert_allclose(a, b, rtol=2e-4, atol=1e-6, err_msg=name)
+    moved = jax.tree.map(lambda a, b: float(jnp.max(jnp.abs(a - b))), got.params, state.params)
+    assert max(jax.tree.leaves(moved)) > 1e-5  # the comparison is of a real step
+
+
 def test_fixed_schedule_keeps_the_learning_rate():
     algo = _tiny(schedule="fixed", learning_rate=3e-4)
     state = algo.init(jax.random.key(0), _obs(np.zeros((4, 6), np.float32)))
@@ -350,8 +370,14 @@ def test_fixed_schedule_keeps_the_learning_rate():
 def test_update_rejects_a_batch_the_minibatches_do_not_divide():
     algo = _tiny(num_minibatches=3)
     state = algo.init(jax.random.key(0), _obs(np.zeros((4, 6), np.float32)))
-    with pytest.raises(ValueError, match="not divisible by config.num_minibatches = 3"):
+    with pytest.raises(ValueError, match="not divisible by config.num_minibatches x "
+                                         "config.grad_chunks = 3 x 1"):
         algo.update(state, _random_rollout(algo, state, t_len=8, b_len=4), jax.random.key(0))
+    algo = _tiny(num_minibatches=4, grad_chunks=3)
+    with pytest.raises(ValueError, match="= 4 x 3"):
+        algo.update(state, _random_rollout(algo, state, t_len=8, b_len=4), jax.random.key(0))
+    with pytest.raises(ValueError, match="'config.grad_chunks'"):
+        _tiny(grad_chunks=0)
     with pytest.raises(ValueError, match="'config.schedule'"):
         _tiny(schedule="linear")
 

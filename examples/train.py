@@ -101,7 +101,7 @@ def main(argv=None) -> int:
             resume_from=args.resume if args.resume is not None and args.resume >= 0 else None,
             progress=not args.no_progress, time_limit_s=args.time_limit,
             distributed=args.distributed, distributed_args=dist)
-    except (training.ConfigError, training.CheckpointError) as e:
+    except (training.ConfigError, training.CheckpointError, MemoryError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 1 if result.stopped and result.stopped.startswith("NaN") else 0

@@ -50,6 +50,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import shutil
 import time
 from collections.abc import Callable, Sequence
@@ -556,7 +557,9 @@ class _EnvBound:
         class _Lowered:
             def compile(self):
                 compiled = lowered.compile()
-                return lambda *a: compiled(env, *a)
+                bound = lambda *a: compiled(env, *a)  # noqa: E731
+                bound.memory_analysis = compiled.memory_analysis
+                return bound
 
         return _Lowered()
 
@@ -912,6 +915,7 @@ def train(
             t1 = time.perf_counter()
             compiled[stage] = lowered.compile()
             t2 = time.perf_counter()
+            check_memory(compiled[stage].memory_analysis(), jax.local_devices()[0])
             compile_s += t2 - t0
             # where compile time goes: tracing + lowering to StableHLO (Python, JAX) vs XLA
             _say(lead, f"compiled stage {stage}: trace + lower {t1 - t0:.1f} s, "
@@ -988,6 +992,45 @@ def train(
         _say(lead, stopped)
     _say(lead, _summary(config, history, done, n_run, compile_s, sps, saved, run_dir))
     return TrainResult(carry, done, stopped, history, compile_s, sps, saved)
+
+
+def device_memory_bytes(device: jax.Device) -> int | None:
+    """What ``device`` can hold, bytes: a GPU's allocator limit, a CPU's physical memory, or
+    ``None`` where neither is known."""
+    stats = device.memory_stats() if hasattr(device, "memory_stats") else None
+    if stats and "bytes_limit" in stats:
+        return int(stats["bytes_limit"])
+    if device.platform == "cpu":
+        try:
+            return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (ValueError, OSError, AttributeError):
+            return None
+    return None
+
+
+def check_memory(analysis: Any, device: jax.Device) -> None:
+    """Fail before the first iteration if the compiled iteration cannot fit ``device``.
+
+    Args:
+      analysis: the compiled program's ``memory_analysis()`` (``None``: nothing is checked).
+      device: where it runs.
+
+    Raises:
+      MemoryError: its temporary buffers alone exceed what the device holds, naming the two
+        settings that shrink them (XLA would otherwise fail at the first allocation, or the
+        operating system would kill the process).
+    """
+    limit = device_memory_bytes(device)
+    need = getattr(analysis, "temp_size_in_bytes", None)
+    if limit is None or need is None or need <= limit:
+        return
+    chunks = 2 ** math.ceil(math.log2(need / limit * 1.25))
+    raise MemoryError(
+        f"train: the compiled training iteration needs {need / 1e9:.1f} GB of temporary buffers, "
+        f"more than the {limit / 1e9:.1f} GB of {device.platform} memory; split each minibatch's "
+        f"backward pass (e.g. --set ppo.grad_chunks={chunks}, the same update in less memory) "
+        "or simulate fewer robots (num_envs)"
+    )
 
 
 def _say(lead: bool, text: str) -> None:

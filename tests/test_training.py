@@ -261,6 +261,34 @@ def test_fresh_run_refuses_a_directory_with_checkpoints(tmp_path):
         training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
 
 
+def test_an_iteration_larger_than_the_device_fails_before_it_runs_naming_the_remedies(
+        tmp_path, monkeypatch):
+    # The compiled iteration's temporary buffers are checked against what the device holds:
+    # the real toy program fits this machine, and fails (no iteration run, no checkpoint) once
+    # the device is said to hold a single byte.
+    cfg = toy_config(iterations=2, checkpoint_every=1)
+    cpu = jax.local_devices()[0]
+    assert training.device_memory_bytes(cpu) > 2**30
+    monkeypatch.setattr(training, "device_memory_bytes", lambda device: 1)
+    with pytest.raises(MemoryError, match=r"temporary buffers.*ppo\.grad_chunks=.*num_envs"):
+        training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
+    assert not (tmp_path / "run" / "metrics.jsonl").exists() or \
+        not (tmp_path / "run" / "metrics.jsonl").read_text().strip()
+
+
+@pytest.mark.parametrize("need_gb, limit_gb, chunks", [(25.0, 23.0, 2), (25.0, 8.0, 4)])
+def test_check_memory_suggests_enough_slices(need_gb, limit_gb, chunks, monkeypatch):
+    analysis = type("A", (), {"temp_size_in_bytes": int(need_gb * 1e9)})()
+    device = jax.local_devices()[0]
+    monkeypatch.setattr(training, "device_memory_bytes", lambda d: int(limit_gb * 1e9))
+    with pytest.raises(MemoryError, match=f"{need_gb:.1f} GB.*{limit_gb:.1f} GB.*"
+                                          f"grad_chunks={chunks},"):
+        training.check_memory(analysis, device)
+    training.check_memory(None, device)  # a backend without an analysis is not checked
+    monkeypatch.setattr(training, "device_memory_bytes", lambda d: int(need_gb * 1e9))
+    training.check_memory(analysis, device)  # exactly fits
+
+
 def test_nan_guard_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     # Rollouts of 8 steps; the reward turns NaN at step 20, i.e. in iteration 2 (steps 17..24).
     cfg = toy_config(iterations=6, checkpoint_every=5)

@@ -549,6 +549,10 @@ class _EnvBound:
     def _cache_size(self) -> int:
         return self._fn._cache_size()
 
+    def memory_analysis(self):
+        """The compiled program's buffer sizes (of ``lower(...).compile()``'s result)."""
+        return self._fn.memory_analysis()
+
     def lower(self, *args):
         """``jax.jit``'s ``lower``; ``.compile()`` of the result is bound to the environment."""
         lowered = self._fn.lower(self._env, *args)
@@ -556,10 +560,7 @@ class _EnvBound:
 
         class _Lowered:
             def compile(self):
-                compiled = lowered.compile()
-                bound = lambda *a: compiled(env, *a)  # noqa: E731
-                bound.memory_analysis = compiled.memory_analysis
-                return bound
+                return _EnvBound(lowered.compile(), env)
 
         return _Lowered()
 

@@ -15,16 +15,19 @@ per terrain, stones by level, stones by velocity) and ``success.png`` (the paper
 Defaults are the paper's: every training and out-of-domain terrain, levels 0..9, 1000 robots,
 20 s at 1.0 m/s, success > 4 m; the stones sweep over 0.1..1.0 m/s. That is
 ``15 x 10 x 1000 + 9 x 10 x 1000`` robots for 1000 steps each; use ``--num-robots`` to scale.
-``--terrains`` takes names or the groups ``training``, ``ood``, ``all``.
+``--terrains`` takes names or the groups ``training``, ``ood``, ``all``. ``--terrain-collision``
+evaluates in a robot whose other geoms also collide (the policy is unchanged; the protocol's
+outcome then tells whether a policy trained with feet only relies on its legs passing through).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
-from jaxloco import checkpoint, terrain, training
+from jaxloco import checkpoint, robot, terrain, training
 from jaxloco import evaluation as ev
 from jaxloco.env import EnvConfig
 
@@ -68,6 +71,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--spawn-heading", type=float, default=d.spawn_heading_deg,
                    help="degrees; spawn facing this way and hold it, still commanded along "
                         "world +x (180: the protocol walked backwards)")
+    p.add_argument("--terrain-collision", choices=sorted(robot.TERRAIN_COLLISION),
+                   help="which robot geoms collide with the terrain (default: each run's own; "
+                        "'feet+knees' asks whether a feet-only policy steps through edges with "
+                        "its knees)")
     p.add_argument("--out", type=Path)
     p.add_argument("--gif", action="store_true", help="also render rollout.gif of one robot")
     p.add_argument("--gif-terrain", default="stones", help="the GIF's terrain (default stones)")
@@ -130,6 +137,8 @@ def _check_inputs(args) -> list[tuple[Path, int | None, EnvConfig]]:
         if step is not None and step not in steps:
             raise checkpoint.CheckpointError(f"--run {spec}: no checkpoint {step} under "
                                              f"{run}/checkpoints; it has {steps}")
+        if args.terrain_collision is not None:
+            base = dataclasses.replace(base, terrain_collision=args.terrain_collision)
         runs.append((run, step, base))
     return runs
 
@@ -171,8 +180,10 @@ def _main(args) -> int:
     for policy_name in args.policy:
         policy = ev.constant_policy(policy_name)
         policy = policy._replace(name=next(names, policy_name))
-        rows += ev.evaluate_policy(policy, EnvConfig(), cfg, progress=True)
-        first_policy = first_policy or (policy, EnvConfig(), policy.name)
+        env = EnvConfig() if args.terrain_collision is None else EnvConfig(
+            terrain_collision=args.terrain_collision)
+        rows += ev.evaluate_policy(policy, env, cfg, progress=True)
+        first_policy = first_policy or (policy, env, policy.name)
     out = args.out or Path("results") / rows[0]["method"]
     write_outputs(rows, out)
     if args.gif and first_policy is not None:

@@ -187,6 +187,22 @@ def test_evaluate_cli_names_a_missing_run_config_or_csv(tmp_path, capsys):
     assert "missing.csv: no such file" in _one_error_line(capsys)
 
 
+def test_evaluate_terrain_collision_overrides_only_the_collision_of_each_run(run, capsys):
+    # law: --terrain-collision replaces the run's terrain_collision and nothing else; an unknown
+    # name exits 2 naming the argument
+    own = training.load_config(run).env
+    [(_, _, kept)] = EVALUATE._check_inputs(EVALUATE.parse_args(["--run", str(run)]))
+    assert kept == own
+    args = EVALUATE.parse_args(["--run", str(run), "--terrain-collision", "feet+knees"])
+    [(_, _, base)] = EVALUATE._check_inputs(args)
+    assert base.terrain_collision == "feet+knees" != own.terrain_collision
+    assert dataclasses.replace(base, terrain_collision=own.terrain_collision) == own
+    with pytest.raises(SystemExit) as exit_:
+        EVALUATE.parse_args(["--run", str(run), "--terrain-collision", "knees"])
+    assert exit_.value.code == 2
+    assert "--terrain-collision" in capsys.readouterr().err
+
+
 # --------------------------------------------------------------------------------------------
 # A refused run writes nothing; overrides on resume are applied or refused (review: faults, nan)
 # --------------------------------------------------------------------------------------------

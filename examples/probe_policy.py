@@ -5,6 +5,8 @@ whether it turns to a new target heading, and which commands and velocities it s
     python examples/probe_policy.py policies/paper-footmap-attention
     python examples/probe_policy.py policies/flat-mlp --random-heading --duration 3
     python examples/probe_policy.py policies/paper-mlp --heading --duration 8
+    python examples/probe_policy.py policies/paper-mlp --terms --terrain stairs_up --level 2 \
+        --duration 10                           # where the reward goes ahead and backwards
 
 The normaliser's running means are over every observation of the run (the checkpoint's
 ``TrainState.normalizer``); commands are sampled with mean 0, so a far-from-zero mean forward
@@ -38,6 +40,13 @@ def main(argv=None) -> int:
                         "(degrees to the left) with --velocity m/s along it, for --duration s")
     p.add_argument("--offsets", nargs="+", type=float, default=list(ev.HEADING_OFFSETS_DEG),
                    help="target headings of --heading, degrees to the left of the spawn heading")
+    p.add_argument("--terms", action="store_true",
+                   help="report the reward terms instead: the protocol's walk along +x on one "
+                        "tile, spawned facing each --spawn-headings (0 ahead, 180 backwards)")
+    p.add_argument("--spawn-headings", nargs="+", type=float, default=[0.0, 180.0],
+                   help="degrees, world frame, for --terms")
+    p.add_argument("--terrain", default="smooth", help="the tile of --terms and the others")
+    p.add_argument("--level", type=int, default=0, help="its level")
     args = p.parse_args(argv)
 
     base = training.load_config(args.run).env
@@ -49,10 +58,21 @@ def main(argv=None) -> int:
 
     print(f"{args.run}: {args.num_robots} robots, {args.velocity} m/s for {args.duration} s, "
           f"heading {'random' if args.random_heading else '0'}")
-    if args.heading:
+    tile = dict(terrain_name=args.terrain, level=args.level)
+    if args.terms:
+        rows = ev.reward_breakdown(loader, base, args.spawn_headings, num_robots=args.num_robots,
+                                   duration_s=args.duration, velocity=args.velocity, **tile)
+        print(f"{args.terrain} level {args.level}, walked along +x; per step walked:")
+        print("heading deg | distance m | tracking m/s | power W | survival | reward | "
+              + " | ".join(rows[0]["terms"]))
+        for r in rows:
+            print(f"{r['spawn_heading_deg']:11.0f} | {r['distance_m']:10.2f} | "
+                  f"{r['tracking_error']:12.3f} | {r['power']:7.1f} | {r['survival']:8.2f} | "
+                  f"{r['reward']:.5f} | " + " | ".join(f"{v:+.5f}" for v in r["terms"].values()))
+    elif args.heading:
         rows = ev.heading_response(loader, base, args.offsets, num_robots=args.num_robots,
                                    duration_s=args.duration, velocity=args.velocity,
-                                   random_heading=args.random_heading)
+                                   random_heading=args.random_heading, **tile)
         print("target deg | turned to 15 deg | time to turn s | error in the last s, deg | "
               "speed along m/s | survival")
         for r in rows:
@@ -62,7 +82,7 @@ def main(argv=None) -> int:
     else:
         rows = ev.direction_sweep(loader, base, args.directions, num_robots=args.num_robots,
                                   duration_s=args.duration, velocity=args.velocity,
-                                  random_heading=args.random_heading)
+                                  random_heading=args.random_heading, **tile)
         print("direction deg | path m | speed along m/s | base z m | mean max|action| | survival")
         for r in rows:
             print(f"{r['direction_deg']:13.0f} | {r['path_m']:6.2f} | {r['speed_along']:15.2f} | "

@@ -80,6 +80,7 @@ __all__ = [
     "direction_sweep",
     "HEADING_OFFSETS_DEG",
     "heading_response",
+    "reward_breakdown",
     "write_csv",
     "read_csv",
     "markdown_tables",
@@ -917,6 +918,99 @@ def _heading_rollout(env, params, keys, offset, velocity, threshold, *, apply,
         speed_along=jnp.sum(jnp.where(end, along, 0.0)) / ends,
         survival=1.0 - failed.any(0).mean(),
     )
+
+
+def reward_breakdown(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
+                     spawn_headings_deg: Sequence[float] = (0.0, 180.0), *,
+                     terrain_name: str = "smooth", level: int = 0, num_robots: int = 16,
+                     duration_s: float = 10.0, velocity: float = 1.0,
+                     seed: int = 0) -> list[dict]:
+    """Where the reward goes on one tile of the protocol, walked facing each of several ways (a
+    diagnostic of why a policy stops, e.g. ahead against backwards; not the paper's protocol).
+
+    For each spawn heading the robots of :func:`eval_env_config` (``spawn_heading_deg`` set to
+    it) get the protocol's command, ``velocity`` m/s along world +x holding that heading: at 0
+    they walk ahead, at 180 backwards, over the same tile. Every heading uses the same robot
+    keys; an episode that ends is not followed past its end.
+
+    Args:
+      policy: a :class:`Policy` or a loader ``obs_example -> Policy`` (loaded once).
+      base: the run's environment config.
+      spawn_headings_deg: world headings, degrees counter-clockwise from +x.
+      terrain_name, level: the tile.
+      num_robots: robots per heading.
+      duration_s: s simulated.
+      velocity: m/s along +x.
+      seed: seed of the robots' keys.
+
+    Returns:
+      One dict per heading: ``spawn_heading_deg``; ``distance_m``, the mean distance from the
+      spawn when the first episode ended or the time ran out (the protocol's success needs
+      4 m); ``tracking_error`` (m/s) and ``power`` (W), means over the steps walked;
+      ``survival``, the fraction of robots whose episode did not end by failure; ``reward``,
+      the mean reward per step walked; and ``terms``, a dict of each weighted reward term's
+      mean per step walked (``jaxloco.rewards.RewardTerms`` names, the reward's units: their
+      sum is ``reward`` unless the clip at 0 of ``only_positive_rewards`` acts).
+
+    Raises:
+      ValueError: ``duration_s`` not above one control step or ``velocity`` not finite and > 0.
+    """
+    if not (math.isfinite(velocity) and velocity > 0):
+        raise ValueError(f"reward_breakdown: argument 'velocity' must be > 0 m/s and finite; "
+                         f"got {velocity!r}")
+    if not duration_s > base.dt:
+        raise ValueError(f"reward_breakdown: argument 'duration_s' must be more than one "
+                         f"control step ({base.dt} s); got {duration_s!r}")
+    keys = _robot_keys(seed, np.arange(num_robots))
+    rows, loaded = [], None
+    for deg in spawn_headings_deg:
+        cfg = EvalConfig(terrains=(terrain_name,), levels=(level,), num_robots=num_robots,
+                         duration_s=duration_s, velocity=velocity, sweep_terrain=None,
+                         batch_size=num_robots, seed=seed, spawn_heading_deg=float(deg))
+        env, _ = _eval_env(base, cfg)
+        loaded = loaded or _resolve(policy, env)
+        out = _breakdown_rollout(env, loaded.params, keys, jnp.float32(velocity),
+                                 apply=loaded.apply, num_steps=env.config.max_episode_steps)
+        out = jax.device_get(out)
+        terms = {k: float(v) for k, v in out.pop("terms").items()}
+        rows.append({"spawn_heading_deg": float(deg), **{k: float(v) for k, v in out.items()},
+                     "terms": terms})
+    return rows
+
+
+@functools.partial(jax.jit, static_argnames=("apply", "num_steps"))
+def _breakdown_rollout(env, params, keys, velocity, *, apply, num_steps) -> dict:
+    """:func:`reward_breakdown`'s rollout for one spawn heading (that of ``env``)."""
+    n = keys.shape[0]
+    state = _protocol_commands(env, jax.vmap(env.reset_at)(keys, jnp.zeros(n, jnp.int32),
+                                                           jnp.zeros(n, jnp.int32)),
+                               jnp.full(n, velocity, jnp.float32))
+
+    def accumulate(acc, t, state, action, active):
+        del t, action
+        m = state.metrics
+        w = active.astype(jnp.float32)
+        terms = jax.tree.map(lambda a, v: a + jnp.sum(w * v), acc["terms"], m.reward_terms)
+        return dict(
+            terms=terms,
+            reward=acc["reward"] + jnp.sum(w * state.reward),
+            tracking=acc["tracking"] + jnp.sum(w * m.tracking_error),
+            power=acc["power"] + jnp.sum(w * m.power),
+            steps=acc["steps"] + jnp.sum(w),
+            distance=jnp.where(active, m.distance, acc["distance"]),
+            failed=acc["failed"] | (active & (state.termination > 0)),
+        ), None
+
+    zero = jnp.float32(0.0)
+    acc0 = dict(terms=jax.tree.map(lambda _: zero, state.metrics.reward_terms), reward=zero,
+                tracking=zero, power=zero, steps=zero, distance=jnp.zeros(n, jnp.float32),
+                failed=jnp.zeros(n, bool))
+    acc, _ = _first_episode_scan(env, apply, params, state, num_steps, accumulate, acc0)
+    steps = jnp.maximum(acc["steps"], 1.0)
+    return dict(distance_m=acc["distance"].mean(), tracking_error=acc["tracking"] / steps,
+                power=acc["power"] / steps, survival=1.0 - acc["failed"].mean(),
+                reward=acc["reward"] / steps,
+                terms={k: v / steps for k, v in acc["terms"]._asdict().items()})
 
 
 # --------------------------------------------------------------------------------------------

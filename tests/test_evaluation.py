@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxloco import commands, terrain
+from jaxloco import commands, rewards, terrain
 from jaxloco import evaluation as ev
 from jaxloco.env import EnvConfig
 from jaxloco.observation import PROPRIO_SLICES
@@ -209,6 +209,24 @@ def test_heading_response_refuses_a_run_without_heading_commands():
         ev.heading_response(ev.constant_policy("zero"), EnvConfig(), duration_s=0.5)
     with pytest.raises(ValueError, match="argument 'velocity' must be >= 0 m/s"):
         ev.heading_response(ev.constant_policy("zero"), EnvConfig(), velocity=-1.0)
+
+
+def test_reward_breakdown_terms_add_up_to_the_reward_of_the_steps_walked():
+    """reward_breakdown's law: with the clip at 0 off, the reward per step walked is the sum of
+    its weighted terms per step walked, at every heading; a standing robot stays on its spot,
+    survives, and misses its 1 m/s command by about 1 m/s."""
+    base = dataclasses.replace(
+        EnvConfig(), rewards=dataclasses.replace(EnvConfig().rewards, only_positive_rewards=False))
+    rows = ev.reward_breakdown(ev.constant_policy("zero"), base, (0, 180), num_robots=2,
+                               duration_s=0.5)
+    assert [r["spawn_heading_deg"] for r in rows] == [0.0, 180.0]
+    for r in rows:
+        assert set(r["terms"]) == set(rewards.RewardTerms._fields)
+        np.testing.assert_allclose(sum(r["terms"].values()), r["reward"], rtol=1e-4, atol=1e-7)
+        assert r["survival"] == 1.0 and r["distance_m"] < 0.3
+        assert 0.8 < r["tracking_error"] < 1.2 and r["power"] > 0
+    with pytest.raises(ValueError, match="argument 'velocity' must be > 0"):
+        ev.reward_breakdown(ev.constant_policy("zero"), base, velocity=0.0)
 
 
 def test_the_rollout_takes_the_terrain_as_an_argument_not_a_constant():

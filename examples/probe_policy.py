@@ -56,8 +56,10 @@ def main(argv=None) -> int:
         loaded["policy"] = ev.load_policy(args.run, obs, step=args.step)
         return loaded["policy"]
 
+    headings = (" ".join(f"{h:g}" for h in args.spawn_headings) if args.terms
+                else "random" if args.random_heading else "0")
     print(f"{args.run}: {args.num_robots} robots, {args.velocity} m/s for {args.duration} s, "
-          f"heading {'random' if args.random_heading else '0'}")
+          f"heading {headings}")
     tile = dict(terrain_name=args.terrain, level=args.level)
     if args.terms:
         rows = ev.reward_breakdown(loader, base, args.spawn_headings, num_robots=args.num_robots,

@@ -968,7 +968,8 @@ def reward_breakdown(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
                          duration_s=duration_s, velocity=velocity, sweep_terrain=None,
                          batch_size=num_robots, seed=seed, spawn_heading_deg=float(deg))
         env, _ = _eval_env(base, cfg)
-        loaded = loaded or _resolve(policy, env)
+        if loaded is None:
+            loaded = _resolve(policy, env)
         out = _breakdown_rollout(env, loaded.params, keys, jnp.float32(velocity),
                                  apply=loaded.apply, num_steps=env.config.max_episode_steps)
         out = jax.device_get(out)

@@ -120,6 +120,13 @@ def write_outputs(rows, out: Path) -> None:
     print(f"wrote {out / 'results.csv'}, {out / 'results.md'}, {out / 'success.png'}")
 
 
+def _robot_of(args, base: EnvConfig) -> EnvConfig:
+    """``base`` with ``--terrain-collision`` where it is given."""
+    if args.terrain_collision is None:
+        return base
+    return dataclasses.replace(base, terrain_collision=args.terrain_collision)
+
+
 def _check_inputs(args) -> list[tuple[Path, int | None, EnvConfig]]:
     """Every ``--combine`` CSV exists; every ``--run`` has a config and a checkpoint (so that a
     typo in the last one does not end the evaluation after the first ones have run)."""
@@ -137,9 +144,7 @@ def _check_inputs(args) -> list[tuple[Path, int | None, EnvConfig]]:
         if step is not None and step not in steps:
             raise checkpoint.CheckpointError(f"--run {spec}: no checkpoint {step} under "
                                              f"{run}/checkpoints; it has {steps}")
-        if args.terrain_collision is not None:
-            base = dataclasses.replace(base, terrain_collision=args.terrain_collision)
-        runs.append((run, step, base))
+        runs.append((run, step, _robot_of(args, base)))
     return runs
 
 
@@ -180,8 +185,7 @@ def _main(args) -> int:
     for policy_name in args.policy:
         policy = ev.constant_policy(policy_name)
         policy = policy._replace(name=next(names, policy_name))
-        env = EnvConfig() if args.terrain_collision is None else EnvConfig(
-            terrain_collision=args.terrain_collision)
+        env = _robot_of(args, EnvConfig())
         rows += ev.evaluate_policy(policy, env, cfg, progress=True)
         first_policy = first_policy or (policy, env, policy.name)
     out = args.out or Path("results") / rows[0]["method"]

@@ -541,11 +541,15 @@ def _protocol_rollout(env, params, keys, column, velocity, *, apply, num_steps) 
     """:func:`make_rollout`'s rollout; ``env`` is an argument (a pytree), not a closure."""
     state = _protocol_commands(env, jax.vmap(env.reset_at)(keys, column, jnp.zeros_like(column)),
                                velocity)
-    n = column.shape[0]
-    f0, b0 = jnp.zeros(n, jnp.float32), jnp.zeros(n, bool)
-    acc0 = RobotOutcome(b0, b0, f0, f0, f0, jnp.zeros(n, jnp.int32))
-    acc, _ = _first_episode_scan(env, apply, params, state, num_steps, _accumulate_outcome, acc0)
+    acc, _ = _first_episode_scan(env, apply, params, state, num_steps, _accumulate_outcome,
+                                 _no_outcome(column.shape[0]))
     return acc
+
+
+def _no_outcome(n: int) -> RobotOutcome:
+    """The :class:`RobotOutcome` of ``n`` robots before their first step."""
+    f0, b0 = jnp.zeros(n, jnp.float32), jnp.zeros(n, bool)
+    return RobotOutcome(b0, b0, f0, f0, f0, jnp.zeros(n, jnp.int32))
 
 
 def make_rollout(env, apply: Callable, num_steps: int):
@@ -988,30 +992,21 @@ def _breakdown_rollout(env, params, keys, velocity, *, apply, num_steps) -> dict
                                jnp.full(n, velocity, jnp.float32))
 
     def accumulate(acc, t, state, action, active):
-        del t, action
-        m = state.metrics
+        outcome, terms, reward = acc
+        outcome, _ = _accumulate_outcome(outcome, t, state, action, active)
         w = active.astype(jnp.float32)
-        terms = jax.tree.map(lambda a, v: a + jnp.sum(w * v), acc["terms"], m.reward_terms)
-        return dict(
-            terms=terms,
-            reward=acc["reward"] + jnp.sum(w * state.reward),
-            tracking=acc["tracking"] + jnp.sum(w * m.tracking_error),
-            power=acc["power"] + jnp.sum(w * m.power),
-            steps=acc["steps"] + jnp.sum(w),
-            distance=jnp.where(active, m.distance, acc["distance"]),
-            failed=acc["failed"] | (active & (state.termination > 0)),
-        ), None
+        terms = jax.tree.map(lambda a, v: a + jnp.sum(w * v), terms, state.metrics.reward_terms)
+        return (outcome, terms, reward + jnp.sum(w * state.reward)), None
 
     zero = jnp.float32(0.0)
-    acc0 = dict(terms=jax.tree.map(lambda _: zero, state.metrics.reward_terms), reward=zero,
-                tracking=zero, power=zero, steps=zero, distance=jnp.zeros(n, jnp.float32),
-                failed=jnp.zeros(n, bool))
-    acc, _ = _first_episode_scan(env, apply, params, state, num_steps, accumulate, acc0)
-    steps = jnp.maximum(acc["steps"], 1.0)
-    return dict(distance_m=acc["distance"].mean(), tracking_error=acc["tracking"] / steps,
-                power=acc["power"] / steps, survival=1.0 - acc["failed"].mean(),
-                reward=acc["reward"] / steps,
-                terms={k: v / steps for k, v in acc["terms"]._asdict().items()})
+    acc0 = (_no_outcome(n), jax.tree.map(lambda _: zero, state.metrics.reward_terms), zero)
+    (outcome, terms, reward), _ = _first_episode_scan(env, apply, params, state, num_steps,
+                                                      accumulate, acc0)
+    steps = jnp.maximum(outcome.steps.sum(), 1).astype(jnp.float32)
+    return dict(distance_m=outcome.distance.mean(),
+                tracking_error=outcome.tracking_error_sum.sum() / steps,
+                power=outcome.power_sum.sum() / steps, survival=1.0 - outcome.terminated.mean(),
+                reward=reward / steps, terms={k: v / steps for k, v in terms._asdict().items()})
 
 
 # --------------------------------------------------------------------------------------------

@@ -71,6 +71,12 @@ def main(argv=None) -> int:
             print(f"{r['spawn_heading_deg']:11.0f} | {r['distance_m']:10.2f} | "
                   f"{r['tracking_error']:12.3f} | {r['power']:7.1f} | {r['survival']:8.2f} | "
                   f"{r['reward']:.5f} | " + " | ".join(f"{v:+.5f}" for v in r["terms"].values()))
+        print("per foot (FR, FL, RR, RL), after the first second: share of steps in the air, "
+              "mean and peak clearance in the air (m), share of steps striking an edge")
+        print("heading deg | " + " | ".join(rows[0]["feet"]))
+        for r in rows:
+            print(f"{r['spawn_heading_deg']:11.0f} | " + " | ".join(
+                " ".join(f"{x:.3f}" for x in v) for v in r["feet"].values()))
     elif args.heading:
         rows = ev.heading_response(loader, base, args.offsets, num_robots=args.num_robots,
                                    duration_s=args.duration, velocity=args.velocity,

@@ -694,6 +694,20 @@ class LocomotionEnv:
         )
         return Observation(proprio=proprio, scan_xyz=scan, footmap=fmap, privileged=privileged)
 
+    def measure(self, state: EnvState) -> Measurements:
+        """The :class:`Measurements` of one robot's ``state`` (unbatched; ``jax.vmap`` for a
+        batch): what the rewards of the step that led to it read, recomputed from ``state.data``
+        with the robot's randomized model (contact forces, forward-kinematics foot positions,
+        ...). After a step that ended an episode they are those of the next episode's spawn.
+        """
+        model = randomization.apply_to_model(self.model, state.params, self.index.trunk_body)
+        return self._measure(model, state.data, state.W_command)
+
+    @property
+    def foot_radius(self) -> float:
+        """m, the radius of the foot spheres (``Measurements.W_feet`` are their centres)."""
+        return self._foot_radius
+
     # ------------------------------------------------------------------ step
     def _physics(self, state: EnvState, action: jnp.ndarray):
         cfg, rc, idx = self.config, self.config.robot, self.index

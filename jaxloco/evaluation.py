@@ -52,6 +52,7 @@ import numpy as np
 
 from jaxloco import commands as commands_lib
 from jaxloco import frames
+from jaxloco import rewards as rewards_lib
 from jaxloco import terrain as terrain_lib
 from jaxloco.env import EnvConfig, LocomotionEnv
 from jaxloco.networks import NetworkConfig, make_actor_critic
@@ -928,9 +929,10 @@ def reward_breakdown(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
                      spawn_headings_deg: Sequence[float] = (0.0, 180.0), *,
                      terrain_name: str = "smooth", level: int = 0, num_robots: int = 16,
                      duration_s: float = 10.0, velocity: float = 1.0,
-                     seed: int = 0) -> list[dict]:
-    """Where the reward goes on one tile of the protocol, walked facing each of several ways (a
-    diagnostic of why a policy stops, e.g. ahead against backwards; not the paper's protocol).
+                     seed: int = 0, settle_s: float = 1.0) -> list[dict]:
+    """Where the reward goes on one tile of the protocol, walked facing each of several ways, and
+    what each foot does there (a diagnostic of why a policy stops, e.g. ahead against backwards;
+    not the paper's protocol).
 
     For each spawn heading the robots of :func:`eval_env_config` (``spawn_heading_deg`` set to
     it) get the protocol's command, ``velocity`` m/s along world +x holding that heading: at 0
@@ -946,18 +948,27 @@ def reward_breakdown(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
       duration_s: s simulated.
       velocity: m/s along +x.
       seed: seed of the robots' keys.
+      settle_s: s after the spawn (its drop to the ground) that the foot statistics leave out.
 
     Returns:
       One dict per heading: ``spawn_heading_deg``; ``distance_m``, the mean distance from the
       spawn when the first episode ended or the time ran out (the protocol's success needs
       4 m); ``tracking_error`` (m/s) and ``power`` (W), means over the steps walked;
       ``survival``, the fraction of robots whose episode did not end by failure; ``reward``,
-      the mean reward per step walked; and ``terms``, a dict of each weighted reward term's
+      the mean reward per step walked; ``terms``, a dict of each weighted reward term's
       mean per step walked (``jaxloco.rewards.RewardTerms`` names, the reward's units: their
-      sum is ``reward`` unless the clip at 0 of ``only_positive_rewards`` acts).
+      sum is ``reward`` unless the clip at 0 of ``only_positive_rewards`` acts); and ``feet``,
+      a dict of ``(4,)`` lists (FR, FL, RR, RL) over the steps walked after ``settle_s``:
+      ``air_fraction``, the share of them with the foot out of contact; ``swing_clearance_m``,
+      the foot sphere's mean height above the terrain under its centre while out of contact
+      (0 for a foot never out of contact); ``peak_clearance_m``, each robot's highest such
+      height, averaged over the robots (0 for a robot with no step counted); and
+      ``stumble_fraction``, the share of them with the foot's contact force mostly horizontal
+      (``jaxloco.rewards.striking_feet``: a foot striking an edge).
 
     Raises:
-      ValueError: ``duration_s`` not above one control step or ``velocity`` not finite and > 0.
+      ValueError: ``duration_s`` not above one control step, ``velocity`` not finite and > 0,
+        or ``settle_s`` negative or not below ``duration_s``.
     """
     if not (math.isfinite(velocity) and velocity > 0):
         raise ValueError(f"reward_breakdown: argument 'velocity' must be > 0 m/s and finite; "
@@ -965,6 +976,9 @@ def reward_breakdown(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
     if not duration_s > base.dt:
         raise ValueError(f"reward_breakdown: argument 'duration_s' must be more than one "
                          f"control step ({base.dt} s); got {duration_s!r}")
+    if not 0.0 <= settle_s < duration_s:
+        raise ValueError(f"reward_breakdown: argument 'settle_s' must be >= 0 s and below "
+                         f"duration_s ({duration_s!r} s); got {settle_s!r}")
     keys = _robot_keys(seed, np.arange(num_robots))
     rows, loaded = [], None
     for deg in spawn_headings_deg:
@@ -975,16 +989,57 @@ def reward_breakdown(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
         if loaded is None:
             loaded = _resolve(policy, env)
         out = _breakdown_rollout(env, loaded.params, keys, jnp.float32(velocity),
+                                 jnp.int32(round(settle_s / env.config.dt)),
                                  apply=loaded.apply, num_steps=env.config.max_episode_steps)
         out = jax.device_get(out)
         terms = {k: float(v) for k, v in out.pop("terms").items()}
+        feet = {k: [float(x) for x in v] for k, v in out.pop("feet").items()}
         rows.append({"spawn_heading_deg": float(deg), **{k: float(v) for k, v in out.items()},
-                     "terms": terms})
+                     "terms": terms, "feet": feet})
     return rows
 
 
+class _FootSums(NamedTuple):
+    """Per-robot, per-foot ``(N, 4)`` sums of :func:`reward_breakdown`'s foot statistics."""
+
+    steps: jnp.ndarray
+    air: jnp.ndarray
+    air_clearance: jnp.ndarray
+    peak_clearance: jnp.ndarray
+    stumble: jnp.ndarray
+
+
+def _accumulate_feet(env, sums: _FootSums, state, counted) -> _FootSums:
+    """``sums`` plus the step that led to ``state`` for the robots of ``counted (N,)``."""
+    m = jax.vmap(env.measure)(state)
+    clearance = (m.W_feet[..., 2] - env.foot_radius
+                 - terrain_lib.sample_heights(env.grid, m.W_feet[..., :2]))
+    w = counted.astype(jnp.float32)[:, None]
+    air = w * (~m.in_contact).astype(jnp.float32)
+    striking = rewards_lib.striking_feet(m.W_f_feet).astype(jnp.float32)
+    return _FootSums(
+        steps=sums.steps + w,
+        air=sums.air + air,
+        air_clearance=sums.air_clearance + air * clearance,
+        peak_clearance=jnp.where(air > 0, jnp.maximum(sums.peak_clearance, clearance),
+                                 sums.peak_clearance),
+        stumble=sums.stumble + w * striking,
+    )
+
+
+def _foot_statistics(sums: _FootSums) -> dict:
+    """The ``feet`` entry of :func:`reward_breakdown` from the summed :class:`_FootSums`."""
+    steps = jnp.maximum(sums.steps.sum(0), 1.0)
+    robots = jnp.maximum(jnp.sum(sums.steps[:, :1] > 0), 1)
+    return dict(air_fraction=sums.air.sum(0) / steps,
+                swing_clearance_m=sums.air_clearance.sum(0) / jnp.maximum(sums.air.sum(0), 1.0),
+                peak_clearance_m=jnp.where(sums.steps > 0, sums.peak_clearance, 0.0).sum(0)
+                / robots,
+                stumble_fraction=sums.stumble.sum(0) / steps)
+
+
 @functools.partial(jax.jit, static_argnames=("apply", "num_steps"))
-def _breakdown_rollout(env, params, keys, velocity, *, apply, num_steps) -> dict:
+def _breakdown_rollout(env, params, keys, velocity, settle_steps, *, apply, num_steps) -> dict:
     """:func:`reward_breakdown`'s rollout for one spawn heading (that of ``env``)."""
     n = keys.shape[0]
     state = _protocol_commands(env, jax.vmap(env.reset_at)(keys, jnp.zeros(n, jnp.int32),
@@ -992,21 +1047,25 @@ def _breakdown_rollout(env, params, keys, velocity, *, apply, num_steps) -> dict
                                jnp.full(n, velocity, jnp.float32))
 
     def accumulate(acc, t, state, action, active):
-        outcome, terms, reward = acc
+        outcome, terms, reward, feet = acc
         outcome, _ = _accumulate_outcome(outcome, t, state, action, active)
         w = active.astype(jnp.float32)
         terms = jax.tree.map(lambda a, v: a + jnp.sum(w * v), terms, state.metrics.reward_terms)
-        return (outcome, terms, reward + jnp.sum(w * state.reward)), None
+        # the state after an episode's last step is the next spawn: its feet are not counted
+        feet = _accumulate_feet(env, feet, state, _walking(state, active) & (t >= settle_steps))
+        return (outcome, terms, reward + jnp.sum(w * state.reward), feet), None
 
-    zero = jnp.float32(0.0)
-    acc0 = (_no_outcome(n), jax.tree.map(lambda _: zero, state.metrics.reward_terms), zero)
-    (outcome, terms, reward), _ = _first_episode_scan(env, apply, params, state, num_steps,
-                                                      accumulate, acc0)
+    zero, z4 = jnp.float32(0.0), jnp.zeros((n, 4), jnp.float32)
+    acc0 = (_no_outcome(n), jax.tree.map(lambda _: zero, state.metrics.reward_terms), zero,
+            _FootSums(z4, z4, z4, z4, z4))
+    (outcome, terms, reward, feet), _ = _first_episode_scan(env, apply, params, state,
+                                                            num_steps, accumulate, acc0)
     steps = jnp.maximum(outcome.steps.sum(), 1).astype(jnp.float32)
     return dict(distance_m=outcome.distance.mean(),
                 tracking_error=outcome.tracking_error_sum.sum() / steps,
                 power=outcome.power_sum.sum() / steps, survival=1.0 - outcome.terminated.mean(),
-                reward=reward / steps, terms={k: v / steps for k, v in terms._asdict().items()})
+                reward=reward / steps, terms={k: v / steps for k, v in terms._asdict().items()},
+                feet=_foot_statistics(feet))
 
 
 # --------------------------------------------------------------------------------------------

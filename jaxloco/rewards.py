@@ -32,6 +32,7 @@ __all__ = [
     "action_rate",
     "collisions",
     "stumble",
+    "striking_feet",
     "joint_error",
     "total_reward",
 ]
@@ -221,8 +222,22 @@ def collisions(n_collisions: jnp.ndarray) -> jnp.ndarray:
     return jnp.asarray(n_collisions, jnp.float32)
 
 
+def striking_feet(W_f_feet: jnp.ndarray) -> jnp.ndarray:
+    """Which feet have a contact force that is mostly horizontal, ``|f_xy| > 5 |f_z|`` (a foot
+    striking an edge or a riser).
+
+    Args:
+      W_f_feet: ``(..., 4, 3)`` N, contact force on each foot.
+
+    Returns:
+      ``(..., 4)`` bool (False for a foot with no contact force).
+    """
+    f_xy = jnp.sqrt(jnp.sum(jnp.square(W_f_feet[..., :2]), axis=-1) + 1e-12)
+    return f_xy > 5.0 * jnp.abs(W_f_feet[..., 2]) + 1e-6
+
+
 def stumble(W_f_feet: jnp.ndarray) -> jnp.ndarray:
-    """The number of feet whose contact force is mostly horizontal: ``|f_xy| > 5 |f_z|``.
+    """The number of feet whose contact force is mostly horizontal (:func:`striking_feet`).
 
     Args:
       W_f_feet: ``(..., 4, 3)`` N, contact force on each foot.
@@ -230,8 +245,7 @@ def stumble(W_f_feet: jnp.ndarray) -> jnp.ndarray:
     Returns:
       ``(...)`` count in 0..4 (a foot with no contact force counts 0).
     """
-    f_xy = jnp.sqrt(jnp.sum(jnp.square(W_f_feet[..., :2]), axis=-1) + 1e-12)
-    return jnp.sum(f_xy > 5.0 * jnp.abs(W_f_feet[..., 2]) + 1e-6, axis=-1).astype(jnp.float32)
+    return jnp.sum(striking_feet(W_f_feet), axis=-1).astype(jnp.float32)
 
 
 def joint_error(q: jnp.ndarray, q_default: jnp.ndarray) -> jnp.ndarray:

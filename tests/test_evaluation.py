@@ -214,19 +214,34 @@ def test_heading_response_refuses_a_run_without_heading_commands():
 def test_reward_breakdown_terms_add_up_to_the_reward_of_the_steps_walked():
     """reward_breakdown's law: with the clip at 0 off, the reward per step walked is the sum of
     its weighted terms per step walked, at every heading; a standing robot stays on its spot,
-    survives, and misses its 1 m/s command by about 1 m/s."""
+    survives, and misses its 1 m/s command by about 1 m/s; once it has landed from the spawn
+    its four feet stay on flat ground (never in the air, no strike), while counting the spawn's
+    drop puts every foot in the air at a clearance that is its height above the ground."""
     base = dataclasses.replace(
         EnvConfig(), rewards=dataclasses.replace(EnvConfig().rewards, only_positive_rewards=False))
     rows = ev.reward_breakdown(ev.constant_policy("zero"), base, (0, 180), num_robots=2,
-                               duration_s=0.5)
+                               duration_s=0.8, settle_s=0.6)
     assert [r["spawn_heading_deg"] for r in rows] == [0.0, 180.0]
     for r in rows:
         assert set(r["terms"]) == set(rewards.RewardTerms._fields)
         np.testing.assert_allclose(sum(r["terms"].values()), r["reward"], rtol=1e-4, atol=1e-7)
         assert r["survival"] == 1.0 and r["distance_m"] < 0.3
         assert 0.8 < r["tracking_error"] < 1.2 and r["power"] > 0
+        feet = r["feet"]
+        assert all(len(v) == 4 for v in feet.values())
+        assert feet["air_fraction"] == [0.0] * 4 and feet["stumble_fraction"] == [0.0] * 4
+        assert feet["swing_clearance_m"] == [0.0] * 4 and feet["peak_clearance_m"] == [0.0] * 4
+    dropping = ev.reward_breakdown(ev.constant_policy("zero"), base, (0,), num_robots=2,
+                                   duration_s=0.8, settle_s=0.0)[0]["feet"]
+    assert all(0.0 < a < 1.0 for a in dropping["air_fraction"])
+    # the spawn puts the base 0.42 m up with the legs bent: the feet start well clear of the ground
+    assert all(0.05 < c < 0.42 for c in dropping["peak_clearance_m"])
+    assert all(0.0 < s <= p for s, p in zip(dropping["swing_clearance_m"],
+                                             dropping["peak_clearance_m"], strict=True))
     with pytest.raises(ValueError, match="argument 'velocity' must be > 0"):
         ev.reward_breakdown(ev.constant_policy("zero"), base, velocity=0.0)
+    with pytest.raises(ValueError, match="argument 'settle_s' must be >= 0 s"):
+        ev.reward_breakdown(ev.constant_policy("zero"), base, duration_s=1.0, settle_s=1.0)
 
 
 def test_the_rollout_takes_the_terrain_as_an_argument_not_a_constant():

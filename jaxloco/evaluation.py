@@ -1000,7 +1000,8 @@ def reward_breakdown(policy: Policy | Callable[[Any], Policy], base: EnvConfig,
 
 
 class _FootSums(NamedTuple):
-    """Per-robot, per-foot ``(N, 4)`` sums of :func:`reward_breakdown`'s foot statistics."""
+    """Per-robot ``(N,)`` step counts and per-robot, per-foot ``(N, 4)`` sums of
+    :func:`reward_breakdown`'s foot statistics."""
 
     steps: jnp.ndarray
     air: jnp.ndarray
@@ -1018,7 +1019,7 @@ def _accumulate_feet(env, sums: _FootSums, state, counted) -> _FootSums:
     air = w * (~m.in_contact).astype(jnp.float32)
     striking = rewards_lib.striking_feet(m.W_f_feet).astype(jnp.float32)
     return _FootSums(
-        steps=sums.steps + w,
+        steps=sums.steps + w[:, 0],
         air=sums.air + air,
         air_clearance=sums.air_clearance + air * clearance,
         peak_clearance=jnp.where(air > 0, jnp.maximum(sums.peak_clearance, clearance),
@@ -1029,12 +1030,12 @@ def _accumulate_feet(env, sums: _FootSums, state, counted) -> _FootSums:
 
 def _foot_statistics(sums: _FootSums) -> dict:
     """The ``feet`` entry of :func:`reward_breakdown` from the summed :class:`_FootSums`."""
-    steps = jnp.maximum(sums.steps.sum(0), 1.0)
-    robots = jnp.maximum(jnp.sum(sums.steps[:, :1] > 0), 1)
+    steps = jnp.maximum(sums.steps.sum(), 1.0)
+    robots = jnp.maximum(jnp.sum(sums.steps > 0), 1)
+    # a peak is only raised by a counted step in the air: robots with none keep their 0
     return dict(air_fraction=sums.air.sum(0) / steps,
                 swing_clearance_m=sums.air_clearance.sum(0) / jnp.maximum(sums.air.sum(0), 1.0),
-                peak_clearance_m=jnp.where(sums.steps > 0, sums.peak_clearance, 0.0).sum(0)
-                / robots,
+                peak_clearance_m=sums.peak_clearance.sum(0) / robots,
                 stumble_fraction=sums.stumble.sum(0) / steps)
 
 
@@ -1057,7 +1058,7 @@ def _breakdown_rollout(env, params, keys, velocity, settle_steps, *, apply, num_
 
     zero, z4 = jnp.float32(0.0), jnp.zeros((n, 4), jnp.float32)
     acc0 = (_no_outcome(n), jax.tree.map(lambda _: zero, state.metrics.reward_terms), zero,
-            _FootSums(z4, z4, z4, z4, z4))
+            _FootSums(jnp.zeros(n, jnp.float32), z4, z4, z4, z4))
     (outcome, terms, reward, feet), _ = _first_episode_scan(env, apply, params, state,
                                                             num_steps, accumulate, acc0)
     steps = jnp.maximum(outcome.steps.sum(), 1).astype(jnp.float32)

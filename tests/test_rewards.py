@@ -22,7 +22,7 @@ def test_a_foot_strikes_when_its_force_is_mostly_horizontal_at_any_scale(W_f, sc
     clear = np.abs(f_xy - 5.0 * f_z) > 1e-3 * (1.0 + f_xy)  # away from the boundary
     np.testing.assert_array_equal(striking[clear], (f_xy > 5.0 * f_z)[clear])
     scaled = np.asarray(rewards.striking_feet(W_f * np.float32(scale)))
-    big = clear & (f_xy > 1e-3) & (f_xy * min(scale, 1.0) > 1e-3)
+    big = clear & (f_xy * min(scale, 1.0) > 1e-3)  # neither force near the 1e-6 floor
     np.testing.assert_array_equal(scaled[big], striking[big])
     np.testing.assert_array_equal(np.asarray(rewards.stumble(W_f)), striking.sum(-1))
 

@@ -29,6 +29,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+# Imported here, not where it is used: tyro 1.0 hashes every name in ``builtins`` when first
+# imported, and the interactive interpreter (and doctest) keeps its last shown value there as
+# ``_``; a tuple holding a list then makes ``import tyro`` raise TypeError.
+import tyro
+
 from jaxloco import commands as commands_lib
 from jaxloco import footmap as footmap_lib
 from jaxloco import randomization as randomization_lib
@@ -201,8 +206,6 @@ _PRESET_MODULES = (terrain_lib, randomization_lib, commands_lib, footmap_lib)
 
 
 def _tyro_markers():
-    import tyro
-
     # Optional sections (``env.noise``) are set as a whole by apply_overrides, not as tyro
     # subcommands; booleans take a value (``--random-episode-start False``), as --set does.
     return (tyro.conf.AvoidSubcommands, tyro.conf.FlagConversionOff)
@@ -244,8 +247,6 @@ def parse_cli(args: Sequence[str], default: TrainConfig, prog: str = "train.py")
       ConfigError: an unknown flag or a value of the wrong type (one line, from tyro), or a value
         the config's checks reject.
     """
-    import tyro
-
     args = list(args)
     if not args:
         return default

@@ -100,3 +100,19 @@ def test_the_filter_keeps_every_other_line():
     assert _quiet_mjx.filter_output(text) == (
         "something else\nFailed to import mujoco_warp: No module named 'warp.fem'\n"
     )
+
+
+def test_overrides_work_whatever_the_interpreter_last_showed():
+    # The interactive interpreter (and doctest) keeps its last shown value in ``builtins._``; tyro
+    # 1.0 hashes every builtin when first imported, so a shown tuple holding a list used to make
+    # the first ``apply_overrides`` raise TypeError (a doctest failed when run after another).
+    code = (
+        "import builtins\n"
+        "from jaxloco import config\n"
+        "builtins._ = ('shown', [1, 2])\n"
+        "new = config.apply_overrides(config.PRESETS['cpu'], ['seed=3'])\n"
+        "print(new.seed)\n"
+    )
+    out = _run(code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines()[-1] == "3"

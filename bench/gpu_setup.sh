@@ -2,8 +2,7 @@
 # /tmp/site, puts them and the repo on PYTHONPATH, and records the card in $OUT/gpu.txt.
 # bench/make_wheels.sh downloads them, pinned: ours (.whl/) and the peer's extra ones for
 # gpu_peer_ppo.sh, gpu_env.sh and gpu_train_peer.sh (runs/peer-whl/). The working tree plus the
-# carried wheels must stay under the device's 64 MiB: carry the peer's wheels only for its runs,
-# as .whl-peer/ (bench/make_peer_carry.sh: ours without mujoco-studio(-wasm), pyopengl, glfw and
+# carried wheels must stay under the device's 64 MiB. The peer's runs carry .whl-peer/ (bench/make_peer_carry.sh: ours without mujoco-studio(-wasm), pyopengl, glfw and
 # websockets, which no training, evaluation or peer run imports, plus the peer's). Every carried
 # .whl*/ folder is installed, each wheel once. Since policies/heading-mlp (2026-12-21) the tracked
 # tree is 39.3 MB, so .whl (32 MB) no longer fits beside it: carry .whl-peer for every device

@@ -2,11 +2,12 @@
 # /tmp/site, puts them and the repo on PYTHONPATH, and records the card in $OUT/gpu.txt.
 # bench/make_wheels.sh downloads them, pinned: ours (.whl/) and the peer's extra ones for
 # gpu_peer_ppo.sh, gpu_env.sh and gpu_train_peer.sh (runs/peer-whl/). The working tree plus the
-# carried wheels must stay under the device's 64 MiB. The peer's runs carry .whl-peer/ (bench/make_peer_carry.sh: ours without mujoco-studio(-wasm), pyopengl, glfw and
-# websockets, which no training, evaluation or peer run imports, plus the peer's). Every carried
-# .whl*/ folder is installed, each wheel once. Since policies/heading-mlp (2026-12-21) the tracked
-# tree is 39.3 MB, so .whl (32 MB) no longer fits beside it: carry .whl-peer for every device
-# run (66.1 MB together, under the limit of 67.1 MB).
+# carried wheels must stay under the device's 64 MiB. bench/make_peer_carry.sh builds
+# .whl-peer/: ours without mujoco-studio(-wasm), pyopengl, glfw and websockets, which no
+# training, evaluation or peer run imports, plus the peer's. Since policies/heading-mlp
+# (2026-12-21) the tracked tree is 39.3 MB, so .whl (32 MB) no longer fits beside it: carry
+# .whl-peer for every device run (66.1 MB together, under the limit of 67.1 MB). Every carried
+# .whl*/ folder is installed, each wheel once.
 set -o pipefail
 wheels=$(ls .whl*/*.whl 2>/dev/null | awk -F/ '!seen[$NF]++')
 [ -n "$wheels" ] || { echo "gpu_setup.sh: no wheels under .whl*/ (carry .whl or .whl-peer; bash bench/make_wheels.sh builds both)"; exit 1; }

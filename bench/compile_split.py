@@ -35,8 +35,9 @@ from pathlib import Path
 import jax
 from mujoco import mjx
 
-from jaxloco import training
-from jaxloco.config import PRESETS, apply_overrides
+from jaxloco import learner, training
+from jaxloco.cli import apply_overrides
+from jaxloco.config import PRESETS
 from jaxloco.ppo import rollout_from_outputs
 
 PARTS = ("mjx.step", "env.step", "rollout", "update", "whole", "parallel")
@@ -69,7 +70,7 @@ def main() -> None:
     config = apply_overrides(PRESETS[args.preset], [f"num_envs={args.num_envs}",
                                                     "env.terrain.max_init_level=0", *args.set])
     env = training.make_env(config)
-    ppo = training.make_stage_ppo(config)
+    ppo = learner.make_stage_ppo(config)
     carry = training.init_carry(env, ppo, config, jax.random.PRNGKey(0))
     env_arg = training._as_argument(env)  # the environment as data, as training passes it
     key = jax.random.PRNGKey(1)

@@ -27,7 +27,8 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from jaxloco import checkpoint, robot, terrain, training
+from jaxloco import checkpoint, robot, terrain
+from jaxloco import config as config_lib
 from jaxloco import evaluation as ev
 from jaxloco.env import EnvConfig
 
@@ -132,12 +133,12 @@ def _check_inputs(args) -> list[tuple[Path, int | None, EnvConfig]]:
     typo in the last one does not end the evaluation after the first ones have run)."""
     for path in args.combine or ():
         if not path.is_file():
-            raise training.ConfigError(f"--combine {path}: "
+            raise config_lib.ConfigError(f"--combine {path}: "
                                        f"{'is a directory' if path.is_dir() else 'no such file'}")
     runs = []
     for spec in args.run:
         run, step = _run_and_step(spec)
-        base = training.load_config(run).env
+        base = config_lib.load_config(run).env
         steps = checkpoint.checkpoint_steps(run)
         if not steps:
             raise checkpoint.CheckpointError(f"--run {spec}: no checkpoint under {run}/checkpoints")
@@ -152,7 +153,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     try:
         return _main(args)
-    except (training.ConfigError, checkpoint.CheckpointError) as e:
+    except (config_lib.ConfigError, checkpoint.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 

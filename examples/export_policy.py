@@ -23,15 +23,16 @@ from pathlib import Path
 
 import jax.numpy as jnp
 
-from jaxloco import checkpoint, training
+from jaxloco import checkpoint, learner
+from jaxloco import config as config_lib
 from jaxloco.env import NUM_PRIVILEGED
 from jaxloco.observation import PROPRIO_DIM, SCAN_SHAPE, Observation
 
 
 def export(run_dir: Path, out_dir: Path, step: int | None = None) -> int:
     """Write the policy of ``run_dir`` (newest checkpoint unless ``step``) into ``out_dir``."""
-    config = training.load_config(run_dir)
-    ppo = training.make_stage_ppo(config)
+    config = config_lib.load_config(run_dir)
+    ppo = learner.make_stage_ppo(config)
     obs = Observation(
         proprio=jnp.zeros(PROPRIO_DIM),
         scan_xyz=jnp.zeros((*SCAN_SHAPE, 3)),

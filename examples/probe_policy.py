@@ -21,8 +21,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from jaxloco import config as config_lib
 from jaxloco import evaluation as ev
-from jaxloco import training
 
 
 def main(argv=None) -> int:
@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     p.add_argument("--level", type=int, default=0, help="its level")
     args = p.parse_args(argv)
 
-    base = training.load_config(args.run).env
+    base = config_lib.load_config(args.run).env
     loaded = {}
 
     def loader(obs):

@@ -28,7 +28,8 @@ import sys
 import time
 from pathlib import Path
 
-from jaxloco import training
+from jaxloco import checkpoint, cli, training
+from jaxloco import config as config_lib
 
 # Short flags kept from before tyro: each is the config field it names.
 SHORTHANDS = {"encoder": "network.encoder", "stability": "env.stability",
@@ -40,7 +41,7 @@ def run_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, add_help=False,
                                 formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("-h", "--help", action="store_true", help="this help, then the config fields")
-    p.add_argument("--preset", default="cpu", choices=sorted(training.PRESETS))
+    p.add_argument("--preset", default="cpu", choices=sorted(config_lib.PRESETS))
     p.add_argument("--run-dir", type=Path, help="output directory (default runs/<preset>-<time>)")
     p.add_argument("--resume", nargs="?", const=-1, type=int, metavar="STEP",
                    help="continue the run in --run-dir (from checkpoint STEP if given)")
@@ -66,18 +67,18 @@ def parse_args(argv=None) -> tuple[argparse.Namespace, list[str]]:
     return run_parser().parse_known_args(argv)
 
 
-def build_config(args: argparse.Namespace, fields: list[str]) -> training.TrainConfig:
+def build_config(args: argparse.Namespace, fields: list[str]) -> config_lib.TrainConfig:
     """The preset (or the resumed run's config.json), then the field flags, then ``--set``."""
     if args.resume is not None:
         if args.run_dir is None:
-            raise training.ConfigError("--resume needs --run-dir")
-        config = training.load_config(args.run_dir)
+            raise config_lib.ConfigError("--resume needs --run-dir")
+        config = config_lib.load_config(args.run_dir)
     else:
-        config = training.PRESETS[args.preset]
+        config = config_lib.PRESETS[args.preset]
     short = [f"--{field}={getattr(args, name)}" for name, field in SHORTHANDS.items()
              if getattr(args, name) is not None]
-    config = training.parse_cli(fields + short, config, prog="train.py")
-    return training.apply_overrides(config, args.overrides)
+    config = cli.parse_cli(fields + short, config, prog="train.py")
+    return cli.apply_overrides(config, args.overrides)
 
 
 def main(argv=None) -> int:
@@ -85,7 +86,7 @@ def main(argv=None) -> int:
     if args.help:
         run_parser().print_help()
         print("\nconfig fields (defaults of --preset):")
-        training.parse_cli(["--help"], training.PRESETS[args.preset], prog="train.py")
+        cli.parse_cli(["--help"], config_lib.PRESETS[args.preset], prog="train.py")
         return 0
     if args.resume is not None and args.resume < -1:
         print(f"error: --resume STEP must be >= 0; got {args.resume}", file=sys.stderr)
@@ -101,7 +102,7 @@ def main(argv=None) -> int:
             resume_from=args.resume if args.resume is not None and args.resume >= 0 else None,
             progress=not args.no_progress, time_limit_s=args.time_limit,
             distributed=args.distributed, distributed_args=dist)
-    except (training.ConfigError, training.CheckpointError, MemoryError) as e:
+    except (config_lib.ConfigError, checkpoint.CheckpointError, MemoryError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 1 if result.stopped and result.stopped.startswith("NaN") else 0

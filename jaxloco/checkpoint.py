@@ -35,10 +35,13 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+
+if TYPE_CHECKING:
+    from jaxloco.config import TrainConfig
 
 __all__ = [
     "CheckpointError",
@@ -52,6 +55,8 @@ __all__ = [
     "save_policy",
     "restore_train_state",
     "read_meta",
+    "LoadedPolicy",
+    "load_policy",
 ]
 
 
@@ -572,11 +577,9 @@ def restore_train_state(
     on_skip = on_skip or _print_skip
     if ppo is None:
         from jaxloco.config import load_config
-        from jaxloco.networks import make_actor_critic
-        from jaxloco.ppo import make_ppo
+        from jaxloco.learner import make_stage_ppo
 
-        config = load_config(run_dir)
-        ppo = make_ppo(make_actor_critic(config.network), config.ppo)
+        ppo = make_stage_ppo(load_config(run_dir))
     if not run_dir.is_dir():
         raise CheckpointError(f"{run_dir}: not a directory")
     manager = checkpoint_manager(run_dir, read_only=True)
@@ -608,3 +611,90 @@ def restore_train_state(
         on_skip(run_dir, s, why)
         skipped.append(f"{s}: {why}")
     raise _no_intact(run_dir, skipped)
+
+
+# --------------------------------------------------------------------------------------------
+# The policy of a run
+# --------------------------------------------------------------------------------------------
+
+
+class LoadedPolicy(NamedTuple):
+    """A run's deterministic policy as :func:`load_policy` reads it: the function and what it is.
+
+    Attributes:
+      apply: ``apply(params, obs) -> (..., 12)``, the action means (the Gaussian's mean) of
+        batched observations: ``ppo.mode`` of the run's actor-critic, pure and jit-able; one
+        function object per architecture (``jaxloco.learner.make_stage_ppo``), so the policies of
+        one architecture share the compiled rollouts that take it as a static argument.
+      params: its :class:`~jaxloco.ppo.TrainState` (parameters and observation normaliser).
+      config: the run's :class:`~jaxloco.config.TrainConfig` (its ``config.json``).
+      step: the checkpoint step read (iterations done).
+      directory: the run directory.
+    """
+
+    apply: Callable[[Any, Any], jax.Array]
+    params: Any
+    config: TrainConfig
+    step: int
+    directory: Path
+
+    def act(self, proprio: jax.Array, scan_xyz: jax.Array, footmap: jax.Array) -> jax.Array:
+        """The policy on the three inputs a robot has (what ``jaxloco.export`` converts to ONNX).
+
+        Pure and jit-able: the parameters and the normaliser are closed over; the critic's
+        privileged inputs are fed zeros (the actor never reads them).
+
+        Args:
+          proprio: ``(B, 48)`` raw proprioception (``jaxloco.observation.PROPRIO_SLICES``).
+          scan_xyz: ``(B, 17, 11, 3)`` m, the height scan in the yaw frame.
+          footmap: ``(B, 17, 11, 4)`` the foot position map.
+
+        Returns:
+          ``(B, 12)`` actions (joint targets ``q_default + action_scale * action``).
+        """
+        from jaxloco.env import NUM_PRIVILEGED
+        from jaxloco.observation import Observation
+
+        privileged = jnp.zeros(proprio.shape[:-1] + (NUM_PRIVILEGED,), proprio.dtype)
+        return self.apply(self.params, Observation(proprio, scan_xyz, footmap, privileged))
+
+
+def load_policy(
+    run_dir: str | Path,
+    step: int | None = None,
+    *,
+    obs_example=None,
+    on_skip: _SkipFn | None = None,
+) -> LoadedPolicy:
+    """The deterministic policy of a run directory or of a policy directory: the one loader.
+
+    ``jaxloco.evaluation.load_policy``, ``jaxloco.export`` (ONNX), ``jaxloco.play`` (plain
+    MuJoCo) and ``examples/export_policy.py`` all read policies through it. The PPO comes from
+    the run's ``config.json`` (``jaxloco.learner.make_stage_ppo``), the parameter shapes from the
+    observation spec the checkpoint records; a damaged newest checkpoint is skipped (one
+    ``on_skip`` report) for the newest intact one, unless ``step`` is given.
+
+    Args:
+      run_dir: a ``jaxloco.training.train`` run directory or a :func:`save_policy` one (both
+        with ``config.json`` and ``checkpoints/``).
+      step: checkpoint step (iterations done); default the newest intact one.
+      obs_example: one robot's observation, which fixes the parameter shapes (default: the
+        checkpoint's observation spec; checkpoints written before they recorded one need it).
+      on_skip: ``f(run_dir, step, why)`` for each skipped checkpoint (default: one line on
+        stderr).
+
+    Returns:
+      The :class:`LoadedPolicy`, on the default device.
+
+    Raises:
+      jaxloco.config.ConfigError: ``config.json`` is missing or invalid.
+      CheckpointError: no checkpoint, none intact, ``step`` absent or unreadable, or one of
+        another network.
+    """
+    from jaxloco.config import load_config
+    from jaxloco.learner import make_stage_ppo
+
+    config = load_config(run_dir)
+    ppo = make_stage_ppo(config)
+    state, got = restore_train_state(run_dir, ppo, obs_example, step, on_skip=on_skip)
+    return LoadedPolicy(ppo.mode, state, config, got, Path(run_dir))

@@ -50,14 +50,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxloco import checkpoint, frames
 from jaxloco import commands as commands_lib
-from jaxloco import frames
 from jaxloco import rewards as rewards_lib
 from jaxloco import terrain as terrain_lib
-from jaxloco.env import EnvConfig, LocomotionEnv
-from jaxloco.networks import NetworkConfig, make_actor_critic
+from jaxloco.config import EnvConfig
+from jaxloco.env import LocomotionEnv
 from jaxloco.observation import PROPRIO_SLICES
-from jaxloco.ppo import PPO, PPOConfig, make_ppo
 from jaxloco.randomization import NO_RANDOMIZATION
 
 __all__ = [
@@ -227,16 +226,10 @@ def constant_policy(name: str, action: Sequence[float] | None = None) -> Policy:
     return Policy(name, _constant_apply, jnp.asarray(action, jnp.float32))
 
 
-@functools.lru_cache(maxsize=16)
-def _ppo_for(network: NetworkConfig, ppo: PPOConfig) -> PPO:
-    """One PPO (hence one ``mode`` function) per architecture, so that checkpoints of the same
-    architecture share a compiled rollout."""
-    return make_ppo(make_actor_critic(network), ppo)
-
-
 def load_policy(run_dir: str | Path, obs_example=None, step: int | None = None,
                 name: str | None = None) -> Policy:
-    """The deterministic policy (``ppo.mode``) of a training run's checkpoint.
+    """The deterministic policy (``ppo.mode``) of a training run's checkpoint, read by the one
+    loader, :func:`jaxloco.checkpoint.load_policy`.
 
     Args:
       run_dir: a ``jaxloco.training.train`` run directory (``config.json``, ``checkpoints/``)
@@ -249,14 +242,9 @@ def load_policy(run_dir: str | Path, obs_example=None, step: int | None = None,
     Returns:
       The :class:`Policy`.
     """
-    from jaxloco import checkpoint
-    from jaxloco import config as config_lib
-
-    config = config_lib.load_config(run_dir)
-    ppo = _ppo_for(config.network, config.ppo)
-    state, got = checkpoint.restore_train_state(run_dir, ppo, obs_example, step)
-    name = name or (Path(run_dir).name + (f"@{got}" if step is not None else ""))
-    return Policy(name, ppo.mode, state)
+    loaded = checkpoint.load_policy(run_dir, step, obs_example=obs_example)
+    name = name or (Path(run_dir).name + (f"@{loaded.step}" if step is not None else ""))
+    return Policy(name, loaded.apply, loaded.params)
 
 
 # --------------------------------------------------------------------------------------------

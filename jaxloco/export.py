@@ -46,7 +46,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxloco import robot, training
+from jaxloco import checkpoint, robot
+from jaxloco.config import TrainConfig
 from jaxloco.env import NUM_PRIVILEGED
 from jaxloco.kinematics import A1_GEOMETRY, LEG_NAMES
 from jaxloco.observation import NUM_FEET, PROPRIO_DIM, SCAN_SHAPE, Observation
@@ -95,7 +96,7 @@ def _obs_example() -> Observation:
 
 def load_deterministic_policy(
     run_dir: str | Path, step: int | None = None
-) -> tuple[Callable[..., jnp.ndarray], training.TrainConfig, int]:
+) -> tuple[Callable[..., jnp.ndarray], TrainConfig, int]:
     """The deterministic policy of a run (or of an ``examples/export_policy.py`` directory).
 
     Args:
@@ -108,22 +109,15 @@ def load_deterministic_policy(
       closed over; the critic's privileged inputs are fed zeros, the actor never reads them);
       the run's ``TrainConfig``; the step loaded.
     """
-    config = training.load_config(run_dir)
-    ppo = training.make_stage_ppo(config)
-    state, got = training.restore_train_state(run_dir, ppo, _obs_example(), step)
-
-    def policy(proprio, scan_xyz, footmap):
-        privileged = jnp.zeros(proprio.shape[:-1] + (NUM_PRIVILEGED,), proprio.dtype)
-        return ppo.mode(state, Observation(proprio, scan_xyz, footmap, privileged))
-
-    return policy, config, got
+    loaded = checkpoint.load_policy(run_dir, step, obs_example=_obs_example())
+    return loaded.act, loaded.config, loaded.step
 
 
 def _floats(x) -> list[float]:
     return [float(v) for v in np.asarray(x, np.float64).reshape(-1)]
 
 
-def policy_metadata(config: training.TrainConfig, source: dict | None = None) -> dict[str, Any]:
+def policy_metadata(config: TrainConfig, source: dict | None = None) -> dict[str, Any]:
     """Everything outside the ONNX graph that running the policy needs, as a JSON-able dict.
 
     Args:

@@ -978,10 +978,11 @@ def compare_with_mjx(
     import jax.numpy as jnp
 
     from jaxloco import evaluation as ev
-    from jaxloco import export, training
+    from jaxloco import export
+    from jaxloco.config import load_config
     from jaxloco.env import LocomotionEnv
 
-    base = training.load_config(run_dir).env
+    base = load_config(run_dir).env
     cfg = ev.EvalConfig(terrains=(terrain,), levels=(level,), num_robots=num_robots,
                         duration_s=duration_s, velocity=velocity, sweep_terrain=None,
                         batch_size=num_robots, seed=seed, success_distance=success_distance)
@@ -1012,7 +1013,7 @@ def compare_with_mjx(
     if c_policy is None:
         c_policy, meta = load_policy(run_dir)
     else:
-        meta = export.policy_metadata(training.load_config(run_dir))
+        meta = export.policy_metadata(load_config(run_dir))
     spec = PolicySpec.from_metadata(meta)
     t0 = time.perf_counter()
     sim = Simulation(c_policy, spec, env.mj_model, qpos0, W_cmd)

@@ -53,9 +53,8 @@ recompilation).
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
-from typing import Any, Literal, NamedTuple, get_args
+from typing import Any, NamedTuple, get_args
 
 import jax
 import jax.numpy as jnp
@@ -63,14 +62,16 @@ import optax
 
 from jaxloco import _validate
 from jaxloco import normalization as norm
+from jaxloco.config import (  # the settings are data; ENTROPY_COEF_BY_STAGE keeps its path here
+    ENTROPY_COEF_BY_STAGE,  # noqa: F401
+    AdvantageNormalization,
+    PPOConfig,
+    Schedule,
+)
 from jaxloco.distributions import gaussian_entropy, gaussian_kl, gaussian_log_prob, gaussian_sample
 from jaxloco.observation import Observation
 
 __all__ = [
-    "Schedule",
-    "AdvantageNormalization",
-    "ENTROPY_COEF_BY_STAGE",
-    "PPOConfig",
     "TrainState",
     "Rollout",
     "PolicyOutput",
@@ -86,78 +87,6 @@ __all__ = [
 ]
 
 Params = Any
-
-Schedule = Literal["adaptive", "fixed"]
-"""The learning-rate schedule (``PPOConfig.schedule``): rsl_rl's KL rule or a fixed rate."""
-AdvantageNormalization = Literal["batch", "minibatch", "none"]
-"""Where the advantages are normalised (``PPOConfig.advantage_normalization``)."""
-
-ENTROPY_COEF_BY_STAGE = {1: 0.005, 2: 0.002}
-"""The paper's entropy coefficient per training stage (its PPO table)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class PPOConfig:
-    """PPO hyper-parameters; defaults are the paper's table, then rsl_rl's for the rest.
-
-    Attributes:
-      clip_param: surrogate and value clip range (0.2).
-      entropy_coef: entropy bonus weight (0.005, stage 1; :meth:`for_stage`).
-      gamma: discount (0.99).
-      gae_lambda: GAE lambda (0.95).
-      desired_kl: adaptive learning rate target (0.01).
-      learning_rate: initial learning rate (1e-4, the paper; rsl_rl's default is 1e-3). With
-        ``schedule="adaptive"`` it is only the starting value.
-      adam_eps: Adam epsilon (1e-8).
-      num_epochs, num_minibatches: passes over the rollout and minibatches per pass (5 x 4).
-      value_coef: value loss weight (1.0).
-      clip_value_loss: use rsl_rl's clipped value loss (else plain squared error).
-      max_grad_norm: global gradient norm clip (1.0).
-      schedule: ``"adaptive"`` (rsl_rl's KL rule) or ``"fixed"``.
-      lr_min, lr_max, lr_factor: bounds and factor of the adaptive rule (1e-5, 1e-2, 1.5).
-      advantage_normalization: ``"batch"`` (rsl_rl default), ``"minibatch"`` or ``"none"``.
-      normalize_observations: keep running statistics and normalise ``normalized_fields``.
-      normalized_fields: vector fields of the observation NamedTuple to normalise (per last axis).
-      obs_clip: clip of the normalised fields (10).
-      grad_chunks: split each minibatch into this many equal slices whose gradients are
-        computed one after another and averaged (1: the whole minibatch at once). The step is the
-        same up to float rounding (the gradient of a mean is the mean of the slices' gradients);
-        only the memory the backward pass holds shrinks, about ``1 / grad_chunks``: the paper's
-        encoder at 4096 robots needs ~25 GB in one piece, more than most CPUs' memory.
-    """
-
-    clip_param: float = 0.2
-    entropy_coef: float = ENTROPY_COEF_BY_STAGE[1]
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    desired_kl: float = 0.01
-    learning_rate: float = 1e-4
-    adam_eps: float = 1e-8
-    num_epochs: int = 5
-    num_minibatches: int = 4
-    value_coef: float = 1.0
-    clip_value_loss: bool = True
-    max_grad_norm: float = 1.0
-    schedule: Schedule = "adaptive"
-    lr_min: float = 1e-5
-    lr_max: float = 1e-2
-    lr_factor: float = 1.5
-    advantage_normalization: AdvantageNormalization = "batch"
-    normalize_observations: bool = True
-    normalized_fields: tuple[str, ...] = ("proprio", "privileged")
-    obs_clip: float = 10.0
-    grad_chunks: int = 1
-
-    @classmethod
-    def for_stage(cls, stage: int, **overrides) -> PPOConfig:
-        """The paper's configuration of training stage ``stage`` (1 or 2), with ``overrides``."""
-        if stage not in ENTROPY_COEF_BY_STAGE:
-            raise ValueError(
-                f"PPOConfig.for_stage: argument 'stage' is {stage!r}; "
-                f"expected one of {tuple(ENTROPY_COEF_BY_STAGE)}"
-            )
-        return cls(**{"entropy_coef": ENTROPY_COEF_BY_STAGE[stage], **overrides})
-
 
 class TrainState(NamedTuple):
     """Everything ``update`` changes.

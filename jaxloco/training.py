@@ -1,8 +1,8 @@
 """Training: the jitted PPO iteration and the host loop around it (STYLE.md, habit 8).
 
-The config lives in :mod:`jaxloco.config` (:class:`TrainConfig`, :data:`PRESETS`, overrides,
-JSON) and the checkpoint format in :mod:`jaxloco.checkpoint`; their names are re-exported here
-(``training.TrainConfig``, ``training.load_config``, ``training.restore_train_state``, ...).
+A run is configured by a :class:`~jaxloco.config.TrainConfig` (``jaxloco.config``: presets, JSON;
+``jaxloco.cli``: the command line), learns with the PPO of :func:`jaxloco.learner.make_stage_ppo`
+and saves its carry with ``jaxloco.checkpoint``.
 
 * :func:`make_train_iteration` builds ONE jitted function ``(carry, key) -> (carry, metrics)``:
   a ``lax.scan`` of ``rollout_steps`` vmapped environment steps for every robot, the
@@ -47,7 +47,6 @@ newest checkpoint is skipped for the newest intact one (one line says which and 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
@@ -55,7 +54,7 @@ import shutil
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -63,64 +62,23 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from jaxloco import checkpoint as ckpt
+from jaxloco import config as config_lib
+from jaxloco import learner
 from jaxloco import normalization as norm
-from jaxloco.checkpoint import (
-    CheckpointError,
-    _to_savable,  # noqa: F401 - examples/export_policy.py used it from here before
-    checkpoint_manager,
-    checkpoint_steps,
-    observation_spec,
-    restore_carry,
-    restore_train_state,
-    save_carry,
-    save_policy,
-)
-from jaxloco.config import (
-    PRESETS,
-    ConfigError,
-    ConfigFileError,
-    TrainConfig,
-    apply_overrides,
-    config_changes,
-    config_from_dict,
-    config_to_dict,
-    load_config,
-    parse_cli,
-    save_config,
-)
+from jaxloco._moved import moved
 from jaxloco.env import LocomotionEnv
-from jaxloco.networks import make_actor_critic
-from jaxloco.ppo import PPO, TrainState, make_ppo, rollout_from_outputs
+from jaxloco.ppo import PPO, TrainState, rollout_from_outputs
+
+if TYPE_CHECKING:
+    from jaxloco.config import TrainConfig
 
 __all__ = [
-    # jaxloco.config
-    "TrainConfig",
-    "PRESETS",
-    "ConfigError",
-    "ConfigFileError",
-    "parse_cli",
-    "apply_overrides",
-    "config_to_dict",
-    "config_from_dict",
-    "config_changes",
-    "save_config",
-    "load_config",
-    # jaxloco.checkpoint
-    "CheckpointError",
-    "checkpoint_manager",
-    "checkpoint_steps",
-    "observation_spec",
-    "save_carry",
-    "restore_carry",
-    "save_policy",
-    "restore_train_state",
-    # this module
     "TrainCarry",
     "TrainResult",
     "make_mesh",
     "carry_sharding",
     "make_env",
-    "make_stage_ppo",
     "stage_env",
     "init_carry",
     "curriculum_of",
@@ -128,6 +86,19 @@ __all__ = [
     "flatten_metrics",
     "train",
 ]
+
+# Names this module used to re-export; each has one home now, and the old path warns.
+_MOVED_TO = {
+    **{name: "jaxloco.config" for name in (
+        "TrainConfig", "PRESETS", "ConfigError", "ConfigFileError", "config_to_dict",
+        "config_from_dict", "config_changes", "save_config", "load_config")},
+    **{name: "jaxloco.cli" for name in ("parse_cli", "apply_overrides")},
+    **{name: "jaxloco.checkpoint" for name in (
+        "CheckpointError", "checkpoint_manager", "checkpoint_steps", "observation_spec",
+        "save_carry", "restore_carry", "save_policy", "restore_train_state", "_to_savable")},
+    "make_stage_ppo": "jaxloco.learner",
+}
+__getattr__ = moved(__name__, _MOVED_TO)
 
 DATA_AXIS = "data"
 """Name of the mesh axis the robots are split over."""
@@ -217,28 +188,6 @@ def stage_env(env, config: TrainConfig, stage: int):
     return env.without_randomization()
 
 
-def make_stage_ppo(config: TrainConfig, stage: int = 1) -> PPO:
-    """PPO of training stage 1 (``config.ppo``) or 2 (entropy ``config.stage2_entropy_coef``).
-
-    Args:
-      config: the training configuration (its ``network``, ``ppo``, ``stage2_entropy_coef``).
-      stage: 1 or 2.
-
-    Returns:
-      The :class:`~jaxloco.ppo.PPO` of ``config.network``'s actor-critic.
-
-    Raises:
-      ValueError: ``stage`` is not 1 or 2.
-    """
-    net = make_actor_critic(config.network)
-    if stage == 1:
-        return make_ppo(net, config.ppo)
-    if stage == 2:
-        return make_ppo(net, dataclasses.replace(config.ppo,
-                                                 entropy_coef=config.stage2_entropy_coef))
-    raise ValueError(f"make_stage_ppo: argument 'stage' must be 1 or 2; got {stage!r}")
-
-
 def _check_devices(config: TrainConfig, mesh: Mesh) -> None:
     if config.num_envs % mesh.size:
         raise ValueError(
@@ -313,7 +262,7 @@ def init_carry(
 
     Args:
       env: the environment (``reset(key)`` for one robot).
-      ppo: from :func:`make_stage_ppo` / :func:`jaxloco.ppo.make_ppo`.
+      ppo: from :func:`jaxloco.learner.make_stage_ppo` / :func:`jaxloco.ppo.make_ppo`.
       config: supplies ``num_envs``.
       key: PRNG key (``jax.random.PRNGKey``).
       mesh: device mesh (default :func:`make_mesh`).
@@ -514,7 +463,7 @@ def make_train_iteration(env, ppo: PPO, config: TrainConfig, mesh: Mesh | None =
 
     Example::
 
-        ppo = make_stage_ppo(config)
+        ppo = learner.make_stage_ppo(config)
         carry = init_carry(env, ppo, config, jax.random.PRNGKey(0))
         iteration = make_train_iteration(env, ppo, config)
         carry, metrics = iteration(carry, jax.random.PRNGKey(1))
@@ -717,11 +666,12 @@ def _stage_of(config: TrainConfig, iteration: int) -> int:
 def _check_run_dir(run_dir: Path) -> None:
     """A one-line error if ``run_dir`` cannot be a run directory (a file, or under one)."""
     if run_dir.exists() and not run_dir.is_dir():
-        raise ConfigError(f"train: run directory {run_dir} is a file, not a directory")
+        raise config_lib.ConfigError(f"train: run directory {run_dir} is a file, not a directory")
     for parent in run_dir.parents:
         if parent.exists():
             if not parent.is_dir():
-                raise ConfigError(f"train: run directory {run_dir} is under {parent}, a file")
+                raise config_lib.ConfigError(
+                    f"train: run directory {run_dir} is under {parent}, a file")
             break
 
 
@@ -734,12 +684,12 @@ def _resume_changes(saved: TrainConfig | None, config: TrainConfig, robots_resto
     """The changes against the run's config.json; refuses those a resume cannot apply."""
     if saved is None:
         return {}
-    changes = config_changes(saved, config)
+    changes = config_lib.config_changes(saved, config)
     if robots_restored:
         for name in _FRESH_START_ONLY:
             if name in changes:
                 old, new = changes[name]
-                raise ConfigError(
+                raise config_lib.ConfigError(
                     f"train: {name} = {new!r} cannot apply on resume: checkpoint {step} of "
                     f"{run_dir} holds the robots of {name} = {old!r} (start a new run directory "
                     f"to change it)"
@@ -832,33 +782,33 @@ def train(
     lead = jax.process_index() == 0
     _check_run_dir(run_dir)
     try:
-        ppos = {1: make_stage_ppo(config, 1)}
+        ppos = {1: learner.make_stage_ppo(config, 1)}
         if config.stage2_iteration is not None:
-            ppos[2] = make_stage_ppo(config, 2)
+            ppos[2] = learner.make_stage_ppo(config, 2)
     except ValueError as e:
-        raise ConfigError(str(e)) from None
-    steps = checkpoint_steps(run_dir)
+        raise config_lib.ConfigError(str(e)) from None
+    steps = ckpt.checkpoint_steps(run_dir)
     if not resume and steps:
-        raise ConfigError(
+        raise config_lib.ConfigError(
             f"train: {run_dir} already has checkpoints {steps}; pass resume=True (--resume) to "
             f"continue it or choose a new run directory"
         )
     if resume_from is not None and resume_from not in steps:
-        raise CheckpointError(f"train: {run_dir / 'checkpoints'} has no checkpoint "
+        raise ckpt.CheckpointError(f"train: {run_dir / 'checkpoints'} has no checkpoint "
                               f"{resume_from}; it has {steps}")
     saved_config = None
     if resume and steps and (run_dir / "config.json").exists():
-        saved_config = load_config(run_dir)
+        saved_config = config_lib.load_config(run_dir)
     mesh = make_mesh() if mesh is None else mesh
     env = make_env(config) if env is None else env
     run_key = jax.random.PRNGKey(config.seed)
     abstract = jax.eval_shape(_init_fn(ppos[1], config), _as_argument(env), run_key)
     shardings = carry_sharding(abstract, mesh)
-    obs_spec = observation_spec(abstract.env_state.obs, batch_dims=1)
+    obs_spec = ckpt.observation_spec(abstract.env_state.obs, batch_dims=1)
 
     start = 0
     if resume and steps:
-        ts, robots, start, meta = restore_carry(
+        ts, robots, start, meta = ckpt.restore_carry(
             run_dir, abstract, shardings, resume_from,
             on_skip=lambda d, s, why: _say(lead, f"skipped checkpoint {s} of {d}: {why}"))
         changes = _resume_changes(saved_config, config, robots is not None, start, run_dir)
@@ -894,15 +844,15 @@ def train(
 
     if lead:
         run_dir.mkdir(parents=True, exist_ok=True)
-        save_config(config, run_dir / "config.json")
-    manager = checkpoint_manager(run_dir, keep=config.keep_checkpoints)
+        config_lib.save_config(config, run_dir / "config.json")
+    manager = ckpt.checkpoint_manager(run_dir, keep=config.keep_checkpoints)
 
     def save(step: int, c: TrainCarry) -> None:
         meta = {"iteration": step, "observation": obs_spec}
         curriculum = curriculum_of(c)
         if curriculum is not None:
             meta["curriculum"] = curriculum
-        save_carry(manager, step, c, meta)
+        ckpt.save_carry(manager, step, c, meta)
 
     compile_s = 0.0
     compiled: dict[int, Any] = {}

@@ -17,7 +17,8 @@ import pytest
 pytest.importorskip("onnxruntime")
 pytest.importorskip("jax2onnx")
 
-from jaxloco import export, play, training  # noqa: E402
+from jaxloco import config as config_lib  # noqa: E402
+from jaxloco import export, play  # noqa: E402
 from jaxloco import terrain as terrain_lib  # noqa: E402
 from jaxloco.env import LocomotionEnv  # noqa: E402
 from jaxloco.randomization import NO_RANDOMIZATION  # noqa: E402
@@ -92,7 +93,7 @@ def test_numpy_observation_equals_the_environments():
     grid sampled on MuJoCo's triangles (the environment interpolates bilinearly)."""
     import mujoco
 
-    config = training.load_config(ATTENTION)
+    config = config_lib.load_config(ATTENTION)
     tcfg = dataclasses.replace(terrain_lib.TEST, types=("rough",), proportions=(1.0,))
     env = LocomotionEnv(dataclasses.replace(config.env, noise=None, terrain=tcfg,
                                             randomization=NO_RANDOMIZATION))
@@ -135,7 +136,7 @@ def test_flat_policy_walks_in_c_mujoco(tmp_path):
 
 
 def test_zero_policy_does_not_walk():
-    meta = export.policy_metadata(training.load_config(FLAT))
+    meta = export.policy_metadata(config_lib.load_config(FLAT))
     model, spawn = play.build_world_model(meta, "flat", 0, length_m=8.0)
     result = play.run_headless(play.zero_policy(), meta, model, spawn, (1.0, 0.0, 0.0), 5.0)
     assert result["distance_m"] < 0.5

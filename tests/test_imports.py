@@ -1,5 +1,5 @@
-"""Import hygiene: the primitives need only jax, PPO needs no flax, and ``jaxloco.env`` imports
-quietly.
+"""Import hygiene: the primitives need only jax, a run's config is read and written with jax and
+numpy alone, PPO needs no flax, and ``jaxloco.env`` imports quietly.
 
 Each check runs in a fresh interpreter, since this process has long since imported everything.
 """
@@ -28,6 +28,8 @@ JAX_ONLY = (
     "distributions",
     "normalization",
     "observation",
+    "rewards",
+    "randomization",
 )
 HEAVY = ("flax", "optax", "mujoco", "orbax", "chex")
 
@@ -55,6 +57,25 @@ def test_the_primitives_load_no_flax_optax_or_mujoco():
     loaded = _loaded_after(*(f"jaxloco.{m}" for m in JAX_ONLY))
     assert "jaxloco" in loaded and "jax" in loaded  # the probe itself works
     assert not loaded & set(HEAVY), f"jax-only modules loaded {sorted(loaded & set(HEAVY))}"
+
+
+def test_a_runs_config_reads_and_writes_with_jax_and_numpy_alone(tmp_path):
+    # the committed policy's config.json: every section (env, robot, network, ppo) is read back
+    code = (
+        "import json, sys\n"
+        "from jaxloco.config import load_config, save_config\n"
+        "config = load_config('policies/paper-footmap-attention')\n"
+        f"save_config(config, {str(tmp_path / 'config.json')!r})\n"
+        f"assert load_config({str(tmp_path)!r}) == config\n"
+        "print(config.network.encoder, config.env.robot.kp, config.ppo.entropy_coef)\n"
+        "print(json.dumps(sorted({n.split('.')[0] for n in sys.modules})))\n"
+    )
+    out = _run(code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines()[0] == "footmap_attention 40.0 0.005"
+    loaded = set(json.loads(out.stdout.splitlines()[-1]))
+    assert "numpy" in loaded and "jax" in loaded
+    assert not loaded & {*HEAVY, "tyro"}, sorted(loaded & {*HEAVY, "tyro"})
 
 
 def test_ppo_loads_no_flax_or_mujoco():
@@ -108,9 +129,9 @@ def test_overrides_work_whatever_the_interpreter_last_showed():
     # the first ``apply_overrides`` raise TypeError (a doctest failed when run after another).
     code = (
         "import builtins\n"
-        "from jaxloco import config\n"
+        "from jaxloco import cli, config\n"
         "builtins._ = ('shown', [1, 2])\n"
-        "new = config.apply_overrides(config.PRESETS['cpu'], ['seed=3'])\n"
+        "new = cli.apply_overrides(config.PRESETS['cpu'], ['seed=3'])\n"
         "print(new.seed)\n"
     )
     out = _run(code)

@@ -17,10 +17,12 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 
-# jaxloco's modules that promise jax alone (README, ``jaxloco/__init__``).
+# jaxloco's modules that promise jax alone (README, ``jaxloco/__init__``): the primitives and the
+# configs (paths relative to ``jaxloco/``).
 JAX_ONLY = ("stability", "commands", "kinematics", "footmap", "frames", "terrain", "curriculum",
-            "distributions", "normalization", "observation", "_validate", "_quiet_mjx",
-            "__init__")
+            "distributions", "normalization", "observation", "rewards", "randomization",
+            "_validate", "_quiet_mjx", "_moved", "__init__", "config/__init__", "config/_codec",
+            "config/_env", "config/_learning", "config/_robot", "config/_train")
 
 # Import name -> the distribution that must be declared for it. ``jupyter_client`` comes with
 # nbclient (the notebook test drives nbclient's kernel); everything else is declared directly.
@@ -49,8 +51,10 @@ DISTRIBUTION = {
     "imageio": "imageio",
 }
 
-# Files whose imports need the ``deploy`` extra (ONNX export and playback) beyond ``train``.
-DEPLOY_FILES = ("export.py", "play.py", "test_deploy.py")
+# Files whose imports need the ``deploy`` extra (ONNX export and playback) beyond ``train``
+# (paths relative to the repository; a directory covers everything under it).
+DEPLOY_FILES = ("jaxloco/export.py", "jaxloco/play.py", "jaxloco/play", "jaxloco/scripts/play.py",
+                "tests/test_deploy.py")
 
 
 # the suite's own modules (a test may import a sibling's helpers, e.g. its toy environment)
@@ -129,18 +133,29 @@ def test_the_jax_only_modules_import_only_the_core(module):
     assert _needed(ROOT / "jaxloco" / f"{module}.py", module_level=True) <= _closure(set())
 
 
+def _sources(*folders: str) -> list[pathlib.Path]:
+    """Every ``.py`` file under the repository's ``folders``, subpackages included."""
+    return [f for d in folders for f in sorted((ROOT / d).rglob("*.py"))]
+
+
+def _needs_deploy(path: pathlib.Path) -> bool:
+    rel = path.relative_to(ROOT).as_posix()
+    return any(rel == d or rel.startswith(d + "/") for d in DEPLOY_FILES)
+
+
 def test_the_train_extra_covers_the_package_and_the_examples():
-    files = sorted((ROOT / "jaxloco").glob("*.py")) + sorted((ROOT / "examples").glob("*.py"))
-    for extras, chosen in (({"train"}, [f for f in files if f.name not in DEPLOY_FILES]),
+    files = _sources("jaxloco", "examples")
+    assert ROOT / "jaxloco" / "config" / "_env.py" in files  # subpackages are read too
+    for extras, chosen in (({"train"}, [f for f in files if not _needs_deploy(f)]),
                            ({"deploy"}, files)):
         have = _closure(extras)
-        missing = {f.name: sorted(_needed(f) - have) for f in chosen if _needed(f) - have}
+        missing = {f.relative_to(ROOT).as_posix(): sorted(_needed(f) - have) for f in chosen
+               if _needed(f) - have}
         assert not missing, (extras, missing)
 
 
 def test_the_makefile_installs_what_the_suite_imports():
-    files = (sorted((ROOT / "jaxloco").glob("*.py")) + sorted((ROOT / "examples").glob("*.py"))
-             + sorted((ROOT / "tests").glob("*.py")))
+    files = _sources("jaxloco", "examples", "tests")
     have = _closure(_makefile_extras())
     missing = {f.name: sorted(_needed(f) - have) for f in files if _needed(f) - have}
     assert not missing, missing

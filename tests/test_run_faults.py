@@ -25,7 +25,8 @@ import numpy as np
 import pytest
 from test_training import ToyEnv, toy_config
 
-from jaxloco import checkpoint, training
+from jaxloco import checkpoint, cli, training
+from jaxloco import config as config_lib
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -94,8 +95,8 @@ def _truncate_data(run: Path, step: int, item: str = "train_state") -> None:
     ],
 )
 def test_bad_override_values_are_refused_at_parse_time(override, match):
-    with pytest.raises(training.ConfigError, match=match) as e:
-        training.apply_overrides(training.PRESETS["cpu"], [override])
+    with pytest.raises(config_lib.ConfigError, match=match) as e:
+        cli.apply_overrides(config_lib.PRESETS["cpu"], [override])
     assert "\n" not in str(e.value)
 
 
@@ -103,17 +104,17 @@ def test_a_section_named_by_its_class_is_that_class_not_a_string():
     # was: env.noise=NoiseConfig stored the string 'NoiseConfig'
     from jaxloco.env import NoiseConfig
 
-    cfg = training.apply_overrides(training.PRESETS["cpu"],
+    cfg = cli.apply_overrides(config_lib.PRESETS["cpu"],
                                    ["env.noise=NoiseConfig", "env.noise.height=0.2"])
     assert cfg.env.noise == NoiseConfig(height=0.2)
-    heading = training.apply_overrides(cfg, ["env.commands.heading=(-3.1416, 3.1416)"])
+    heading = cli.apply_overrides(cfg, ["env.commands.heading=(-3.1416, 3.1416)"])
     assert heading.env.commands.heading == (-3.1416, 3.1416)
 
 
 def test_a_negative_learning_rate_is_refused_before_anything_is_written(tmp_path):
     cfg = dataclasses.replace(toy_config(), ppo=dataclasses.replace(toy_config().ppo,
                                                                     learning_rate=-1.0))
-    with pytest.raises(training.ConfigError, match="learning_rate' must be > 0; got -1"):
+    with pytest.raises(config_lib.ConfigError, match="learning_rate' must be > 0; got -1"):
         training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
     assert not (tmp_path / "run").exists()
 
@@ -172,7 +173,7 @@ def test_a_run_dir_that_is_a_file_or_under_one_is_refused(tmp_path):
     a_file.write_text("x")
     for run_dir, match in ((a_file, "is a file, not a directory"),
                            (a_file / "sub", "is under .*a_file, a file")):
-        with pytest.raises(training.ConfigError, match=match):
+        with pytest.raises(config_lib.ConfigError, match=match):
             training.train(toy_config(), run_dir, progress=False, env=ToyEnv())
     assert a_file.read_text() == "x"
 
@@ -190,7 +191,7 @@ def test_evaluate_cli_names_a_missing_run_config_or_csv(tmp_path, capsys):
 def test_evaluate_terrain_collision_overrides_only_the_collision_of_each_run(run, capsys):
     # law: --terrain-collision replaces the run's terrain_collision and nothing else; an unknown
     # name exits 2 naming the argument
-    own = training.load_config(run).env
+    own = config_lib.load_config(run).env
     [(_, _, kept)] = EVALUATE._check_inputs(EVALUATE.parse_args(["--run", str(run)]))
     assert kept == own
     args = EVALUATE.parse_args(["--run", str(run), "--terrain-collision", "feet+knees"])
@@ -211,7 +212,7 @@ def test_evaluate_terrain_collision_overrides_only_the_collision_of_each_run(run
 def test_a_refused_run_leaves_the_old_config_alone(run):
     before = (run / "config.json").read_text()
     other = toy_config(iterations=4, checkpoint_every=2, seed=5)
-    with pytest.raises(training.ConfigError, match="already has checkpoints"):
+    with pytest.raises(config_lib.ConfigError, match="already has checkpoints"):
         training.train(other, run, progress=False, env=ToyEnv())
     assert (run / "config.json").read_text() == before
 
@@ -223,7 +224,7 @@ def test_a_new_learning_rate_on_resume_is_used(run):
                                                            learning_rate=1e-4))
     result = training.train(new, run, resume=True, progress=False, env=ToyEnv())
     assert [h["ppo/learning_rate"] for h in result.history] == [pytest.approx(1e-4)]
-    assert training.load_config(run).ppo.learning_rate == 1e-4
+    assert config_lib.load_config(run).ppo.learning_rate == 1e-4
 
 
 def test_a_change_that_cannot_apply_on_resume_is_refused_and_not_recorded(run):
@@ -234,7 +235,7 @@ def test_a_change_that_cannot_apply_on_resume_is_refused_and_not_recorded(run):
         (dataclasses.replace(toy_config(iterations=6), network=dataclasses.replace(
             toy_config().network, policy_hidden=(32,))), "a carry of 56 arrays.*different"),
     ):
-        with pytest.raises((training.ConfigError, training.CheckpointError), match=match):
+        with pytest.raises((config_lib.ConfigError, checkpoint.CheckpointError), match=match):
             training.train(cfg, run, resume=True, progress=False, env=ToyEnv())
     assert (run / "config.json").read_text() == before
     # a policy-only checkpoint holds no robots: there num_envs does apply (see the last test)
@@ -289,7 +290,7 @@ def test_resume_from_a_given_step(run, capsys):
     assert result.iterations == 3 and len(result.history) == 1
     assert _metric_iterations(run) == [0, 1, 2]
     assert "moved checkpoint 4" in capsys.readouterr().out
-    with pytest.raises(training.CheckpointError, match="no checkpoint 7"):
+    with pytest.raises(checkpoint.CheckpointError, match="no checkpoint 7"):
         training.train(toy_config(iterations=9), run, resume_from=7, progress=False,
                        env=ToyEnv())
 
@@ -406,4 +407,4 @@ def test_every_documented_train_command_parses():
         if args.resume is not None:  # needs a run on disk: check the flags against the preset
             args.resume = None
         cfg = TRAIN.build_config(args, fields)
-        assert isinstance(cfg, training.TrainConfig), argv
+        assert isinstance(cfg, config_lib.TrainConfig), argv

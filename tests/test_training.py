@@ -24,7 +24,8 @@ import numpy as np
 import pytest
 from flax import struct
 
-from jaxloco import checkpoint, training
+from jaxloco import checkpoint, cli, learner, training
+from jaxloco import config as config_lib
 from jaxloco.networks import NetworkConfig
 from jaxloco.observation import Observation
 from jaxloco.ppo import PPOConfig
@@ -120,7 +121,7 @@ class ToyEnv:
                         truncation.astype(jnp.float32), metrics)
 
 
-def toy_config(**kw) -> training.TrainConfig:
+def toy_config(**kw) -> config_lib.TrainConfig:
     base = dict(
         num_envs=8,
         rollout_steps=8,
@@ -132,7 +133,7 @@ def toy_config(**kw) -> training.TrainConfig:
         checkpoint_every=2,
     )
     base.update(kw)
-    return training.TrainConfig(**base)
+    return config_lib.TrainConfig(**base)
 
 
 # --------------------------------------------------------------------------------------------
@@ -142,7 +143,7 @@ def toy_config(**kw) -> training.TrainConfig:
 
 def test_iteration_metrics_and_no_recompile(caplog):
     env, cfg = ToyEnv(), toy_config()
-    ppo = training.make_stage_ppo(cfg)
+    ppo = learner.make_stage_ppo(cfg)
     carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0))
     iteration = training.make_train_iteration(env, ppo, cfg)
     k1, k2 = jax.random.PRNGKey(1), jax.random.PRNGKey(2)
@@ -172,7 +173,7 @@ def test_episode_return_is_the_sum_of_the_episode_rewards():
     # completes exactly one episode, whose return is the sum of the rollout's 8 rewards.
     env = ToyEnv()
     cfg = toy_config(num_envs=2, rollout_steps=8)
-    ppo = training.make_stage_ppo(cfg)
+    ppo = learner.make_stage_ppo(cfg)
     carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0))
     _, m = training.make_train_iteration(env, ppo, cfg)(carry, jax.random.PRNGKey(1))
     assert float(m["episode/count"]) == 2.0
@@ -202,7 +203,7 @@ def _two_device_main() -> None:
     """Run in a subprocess with 2 host devices; prints the largest parameter difference."""
     assert jax.device_count() == 2, jax.devices()
     env, cfg = ToyEnv(), toy_config(num_envs=8)
-    ppo = training.make_stage_ppo(cfg)
+    ppo = learner.make_stage_ppo(cfg)
     results = []
     for devices in (jax.devices()[:1], jax.devices()):
         mesh = training.make_mesh(devices)
@@ -296,12 +297,12 @@ def test_nan_guard_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     assert result.stopped is not None and "NaN guard" in result.stopped
     assert result.iterations == 2 and len(result.history) == 2
     assert result.last_checkpoint == 2
-    manager = training.checkpoint_manager(tmp_path / "run", read_only=True)
+    manager = checkpoint.checkpoint_manager(tmp_path / "run", read_only=True)
     assert manager.latest_step() == 2
     # the kept state is finite and resuming from it gives finite parameters
     assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(result.carry.train_state.params))
     obs = ToyEnv().reset(jax.random.PRNGKey(0)).obs
-    state, step = training.restore_train_state(tmp_path / "run", training.make_stage_ppo(cfg), obs)
+    state, step = checkpoint.restore_train_state(tmp_path / "run", learner.make_stage_ppo(cfg), obs)
     assert step == 2 and int(state.step) == 2
     chex.assert_trees_all_equal(state.params, result.carry.train_state.params)
 
@@ -310,7 +311,7 @@ def test_stage_two_switches_the_entropy_coefficient(tmp_path):
     cfg = toy_config(iterations=3, stage2_iteration=2, checkpoint_every=3)
     result = training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
     assert [h["stage"] for h in result.history] == [1, 1, 2]
-    assert training.make_stage_ppo(cfg, 2).config.entropy_coef == cfg.stage2_entropy_coef
+    assert learner.make_stage_ppo(cfg, 2).config.entropy_coef == cfg.stage2_entropy_coef
     # the compiled update of each iteration used its stage's coefficient: the loss is linear in
     # its terms, so (policy + value_coef * value - total) / entropy recovers the coefficient
     used = [(h["ppo/policy_loss"] + cfg.ppo.value_coef * h["ppo/value_loss"]
@@ -334,8 +335,8 @@ def test_stage_two_switches_the_entropy_coefficient(tmp_path):
 
 
 def test_overrides_set_nested_fields_with_their_types():
-    cfg = training.apply_overrides(
-        training.PRESETS["paper"],
+    cfg = cli.apply_overrides(
+        config_lib.PRESETS["paper"],
         ["num_envs=256", "env.stability=com", "network.policy_hidden=[128, 64]",
          "ppo.learning_rate=1e-3", "env.terrain=TEST", "env.noise=None",
          "env.commands.mode=local", "env.randomization=NO_RANDOMIZATION", "ppo.num_epochs=4",
@@ -352,8 +353,8 @@ def test_overrides_set_nested_fields_with_their_types():
 def test_the_footmap_section_takes_its_preset_by_name():
     from jaxloco import footmap
 
-    sparse = training.apply_overrides(training.PRESETS["cpu"], ["env.footmap.sigma=0.3"])
-    cfg = training.apply_overrides(sparse, ["env.footmap=PAPER_FOOTMAP"])
+    sparse = cli.apply_overrides(config_lib.PRESETS["cpu"], ["env.footmap.sigma=0.3"])
+    cfg = cli.apply_overrides(sparse, ["env.footmap=PAPER_FOOTMAP"])
     assert cfg.env.footmap == footmap.PAPER_FOOTMAP != sparse.env.footmap
 
 
@@ -372,21 +373,21 @@ def test_the_footmap_section_takes_its_preset_by_name():
 )
 def test_overrides_reject_bad_fields_naming_them(override, match):
     with pytest.raises(ValueError, match=match):
-        training.apply_overrides(training.PRESETS["cpu"], [override])
+        cli.apply_overrides(config_lib.PRESETS["cpu"], [override])
 
 
-@pytest.mark.parametrize("name", sorted(training.PRESETS))
+@pytest.mark.parametrize("name", sorted(config_lib.PRESETS))
 def test_config_json_round_trip(name, tmp_path):
-    cfg = training.PRESETS[name]
-    training.save_config(cfg, tmp_path / "config.json")
-    assert training.load_config(tmp_path) == cfg
+    cfg = config_lib.PRESETS[name]
+    config_lib.save_config(cfg, tmp_path / "config.json")
+    assert config_lib.load_config(tmp_path) == cfg
 
 
 def test_config_from_dict_rejects_unknown_fields():
-    data = training.config_to_dict(training.PRESETS["cpu"])
+    data = config_lib.config_to_dict(config_lib.PRESETS["cpu"])
     data["env"]["wobble"] = 1
     with pytest.raises(ValueError, match="wobble"):
-        training.config_from_dict(data)
+        config_lib.config_from_dict(data)
 
 
 @pytest.mark.parametrize(
@@ -406,21 +407,21 @@ def test_config_from_dict_rejects_unknown_fields():
 def test_config_from_dict_rejects_values_of_another_type_naming_the_field(field, value, match):
     """A config file is read as its fields' types say; a value of another type fails where it
     is read, naming its dotted path, not later inside training."""
-    data = training.config_to_dict(training.PRESETS["cpu"])
+    data = config_lib.config_to_dict(config_lib.PRESETS["cpu"])
     *sections, name = field
     node = data
     for section in sections:
         node = node[section]
     node[name] = value
     with pytest.raises(ValueError, match=match):
-        training.config_from_dict(data)
+        config_lib.config_from_dict(data)
 
 
 def test_config_from_dict_reads_an_integer_for_a_number_and_a_list_for_a_tuple():
-    data = training.config_to_dict(training.PRESETS["cpu"])
+    data = config_lib.config_to_dict(config_lib.PRESETS["cpu"])
     data["ppo"]["learning_rate"] = 1
     data["env"]["randomization"]["friction"] = [1, 2]
-    cfg = training.config_from_dict(data)
+    cfg = config_lib.config_from_dict(data)
     assert cfg.ppo.learning_rate == 1.0 and isinstance(cfg.ppo.learning_rate, float)
     assert cfg.env.randomization.friction == (1.0, 2.0)
 
@@ -436,7 +437,7 @@ def test_smoke_real_env_one_iteration(tmp_path):
     from jaxloco import randomization, terrain
     from jaxloco.env import EnvConfig
 
-    cfg = training.TrainConfig(
+    cfg = config_lib.TrainConfig(
         num_envs=4, rollout_steps=2, iterations=1, checkpoint_every=1,
         env=EnvConfig(terrain=terrain.TEST, randomization=randomization.RandomizationConfig()),
         network=NetworkConfig(d_model=16, cnn_channels=4, num_heads=2, policy_hidden=(32,),
@@ -448,7 +449,7 @@ def test_smoke_real_env_one_iteration(tmp_path):
     h = result.history[0]
     assert np.isfinite(h["ppo/total_loss"]) and np.isfinite(h["reward/total"])
     assert "reward/stability" in h and "env/terrain_level" in h and "env/power" in h
-    assert training.checkpoint_manager(tmp_path / "run", read_only=True).latest_step() == 1
+    assert checkpoint.checkpoint_manager(tmp_path / "run", read_only=True).latest_step() == 1
     # the checkpoint records the curriculum: each robot's tile as the carry holds it
     saved = checkpoint.read_meta(tmp_path / "run", 1)["curriculum"]
     state = result.carry.env_state
@@ -462,12 +463,12 @@ def test_init_carry_starts_each_robot_on_its_saved_tile():
     from jaxloco import terrain
     from jaxloco.env import EnvConfig
 
-    cfg = training.TrainConfig(
+    cfg = config_lib.TrainConfig(
         num_envs=4, rollout_steps=2, iterations=1, env=EnvConfig(terrain=terrain.TEST),
         network=NetworkConfig(encoder="mlp", policy_hidden=(16,), critic_hidden=(16,)),
     )
     env = training.make_env(cfg)
-    ppo = training.make_stage_ppo(cfg)
+    ppo = learner.make_stage_ppo(cfg)
     types, levels = np.array([5, 0, 3, 2]), np.array([2, 0, 1, 2])
     carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0), tiles=(types, levels))
     np.testing.assert_array_equal(carry.env_state.terrain_type, types)

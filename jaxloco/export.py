@@ -27,7 +27,15 @@ names in order, the control rate, the command mode, the foot map's and the legs'
 scan grid: what ``jaxloco.play`` (numpy + mujoco + onnxruntime, no JAX) reads to run the policy,
 and what a robot-side program needs.
 
-The conversion uses ``jax2onnx`` (``pip install jaxloco[deploy]``).
+The export also carries the world a sim-to-sim check runs in (:func:`build_world_model`: the
+robot on a terrain strip as a plain ``MjModel``; ``flat_world.mjb`` for flat ground).
+
+The deployment side has two modules, and one direction between them: this one writes an export
+and defines its format (:data:`FORMAT`, :data:`PROPRIO_LAYOUT`, :data:`FLAT_WORLD`), and
+``jaxloco.play`` reads it (it imports this module, never the reverse). This module's top level
+imports no JAX (the player on a robot-side machine reads the format constants with numpy and
+mujoco alone); the functions that load a checkpoint, convert or build a world import JAX when
+called. The conversion uses ``jax2onnx`` (``pip install jaxloco[deploy]``).
 
 Example::
 
@@ -38,29 +46,32 @@ Example::
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import jax
-import jax.numpy as jnp
+import mujoco
 import numpy as np
 
-from jaxloco import checkpoint, robot
-from jaxloco.config import TrainConfig
-from jaxloco.env import NUM_PRIVILEGED
-from jaxloco.kinematics import A1_GEOMETRY, LEG_NAMES
-from jaxloco.observation import NUM_FEET, PROPRIO_DIM, SCAN_SHAPE, Observation
+if TYPE_CHECKING:
+    import jax
+
+    from jaxloco.config import TrainConfig
+    from jaxloco.observation import Observation
 
 __all__ = [
     "FORMAT",
     "INPUT_NAMES",
     "OUTPUT_NAME",
     "PROPRIO_LAYOUT",
+    "FLAT_WORLD",
+    "HOME_KEYFRAME",
     "load_deterministic_policy",
     "policy_metadata",
     "to_onnx",
     "export_onnx",
+    "build_world_model",
 ]
 
 FORMAT = "jaxloco-policy/1"
@@ -84,8 +95,22 @@ PROPRIO_LAYOUT = (
 """``proprio``'s blocks in order: (name, length, meaning); 48 in all (joints FR, FL, RR, RL x
 (hip, thigh, calf))."""
 
+FLAT_WORLD = "flat_world.mjb"
+"""File name of the flat sim-to-sim world an export writes beside ``policy.onnx``."""
+
+HOME_KEYFRAME = "home"
+"""The keyframe of a world (``jaxloco.robot.build_model``'s) whose base position is the spawn
+point: :func:`build_world_model` writes it, ``jaxloco.play.load_world`` reads it."""
+
+_WORLD_LENGTH_M = 64.0
+
 
 def _obs_example() -> Observation:
+    import jax.numpy as jnp
+
+    from jaxloco.env import NUM_PRIVILEGED
+    from jaxloco.observation import NUM_FEET, PROPRIO_DIM, SCAN_SHAPE, Observation
+
     return Observation(
         proprio=jnp.zeros(PROPRIO_DIM),
         scan_xyz=jnp.zeros((*SCAN_SHAPE, 3)),
@@ -96,7 +121,7 @@ def _obs_example() -> Observation:
 
 def load_deterministic_policy(
     run_dir: str | Path, step: int | None = None
-) -> tuple[Callable[..., jnp.ndarray], TrainConfig, int]:
+) -> tuple[Callable[..., jax.Array], TrainConfig, int]:
     """The deterministic policy of a run (or of an ``examples/export_policy.py`` directory).
 
     Args:
@@ -107,8 +132,11 @@ def load_deterministic_policy(
       ``(policy, config, step)``: ``policy(proprio (B, 48), scan_xyz (B, 17, 11, 3), footmap (B,
       17, 11, 4)) -> (B, 12)`` actions, pure and jit-able (the normaliser and the parameters are
       closed over; the critic's privileged inputs are fed zeros, the actor never reads them);
-      the run's ``TrainConfig``; the step loaded.
+      the run's ``TrainConfig``; the step loaded (all read by
+      :func:`jaxloco.checkpoint.load_policy`).
     """
+    from jaxloco import checkpoint
+
     loaded = checkpoint.load_policy(run_dir, step, obs_example=_obs_example())
     return loaded.act, loaded.config, loaded.step
 
@@ -133,6 +161,10 @@ def policy_metadata(config: TrainConfig, source: dict | None = None) -> dict[str
       yaw frame), ``leg_geometry`` (m), ``start_height`` (m), ``max_tilt`` (rad),
       ``terrain_collision``, ``obs_clip``.
     """
+    from jaxloco import robot
+    from jaxloco.kinematics import A1_GEOMETRY, LEG_NAMES
+    from jaxloco.observation import NUM_FEET, PROPRIO_DIM, SCAN_SHAPE
+
     env = config.env
     rc, fm, s = env.robot, env.footmap, env.obs_scales
     xs, ys = (np.asarray(a, np.float64) for a in fm.axes())
@@ -202,7 +234,7 @@ def policy_metadata(config: TrainConfig, source: dict | None = None) -> dict[str
     }
 
 
-def to_onnx(policy: Callable[..., jnp.ndarray], path: str | Path, *, opset: int = 17) -> Path:
+def to_onnx(policy: Callable[..., jax.Array], path: str | Path, *, opset: int = 17) -> Path:
     """Convert ``policy(proprio, scan_xyz, footmap) -> action`` to an ONNX file (``jax2onnx``).
 
     Args:
@@ -216,6 +248,8 @@ def to_onnx(policy: Callable[..., jnp.ndarray], path: str | Path, *, opset: int 
       :data:`INPUT_NAMES`, the output :data:`OUTPUT_NAME`.
     """
     from jax2onnx import to_onnx as _convert
+
+    from jaxloco.observation import NUM_FEET, PROPRIO_DIM, SCAN_SHAPE
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -240,13 +274,14 @@ def export_onnx(
       run_dir: a training run directory (or an ``examples/export_policy.py`` one).
       out_dir: the directory to write into (created).
       step: checkpoint step (default the newest).
-      world: also write ``flat_world.mjb``, the run's robot MJCF on a flat heightfield strip
-        (``jaxloco.play.flat_world_model``), so that ``examples/play.py`` on flat ground needs
-        no JAX.
+      world: also write :data:`FLAT_WORLD`, the run's robot on a flat heightfield strip
+        (:func:`build_world_model`), so that ``jaxloco.play`` on flat ground needs no JAX.
 
     Returns:
       ``{"onnx": ..., "json": ...}`` (and ``"world"``) paths written.
     """
+    import jax
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     policy, config, got = load_deterministic_policy(run_dir, step)
@@ -255,11 +290,67 @@ def export_onnx(
     (out / "policy.json").write_text(json.dumps(meta, indent=1) + "\n")
     written["json"] = out / "policy.json"
     if world:
-        import mujoco
-
-        from jaxloco import play
-
-        model = play.build_world_model(meta, "flat", 0)[0]
-        mujoco.mj_saveModel(model, str(out / play.FLAT_WORLD), None)
-        written["world"] = out / play.FLAT_WORLD
+        model = build_world_model(meta, "flat", 0)[0]
+        mujoco.mj_saveModel(model, str(out / FLAT_WORLD), None)
+        written["world"] = out / FLAT_WORLD
     return written
+
+
+def build_world_model(
+    meta: dict,
+    terrain: str = "flat",
+    level: int = 0,
+    *,
+    length_m: float = _WORLD_LENGTH_M,
+    terrain_seed: int = 1,
+) -> tuple[mujoco.MjModel, np.ndarray]:
+    """The robot (``jaxloco.robot.build_model``) on one terrain tile type and level (uses JAX).
+
+    The terrain is the evaluation's (``jaxloco.evaluation.build_eval_grid``): copies of the
+    ``(terrain, level)`` tile along +x, ``length_m`` of them, inside a flat 5 m border; the tiles
+    are those of ``terrain_seed`` (evaluation: 1, training: 0).
+
+    Args:
+      meta: the policy's ``policy.json`` dict (``terrain_collision``, ``sim_dt``,
+        ``start_height``).
+      terrain: a terrain name (``jaxloco.terrain.GENERATORS``), e.g. ``"flat"``, ``"stones"``.
+      level: difficulty level 0..9.
+      length_m: m of terrain along +x from the spawn tile's near edge.
+      terrain_seed: seed of the tiles.
+
+    Returns:
+      ``(model, W_spawn (3,))``: the compiled ``MjModel`` (its ``home`` keyframe's base position
+      is the spawn point) and the spawn point, m, world frame (tile centre, platform height).
+
+    Raises:
+      ValueError: an unknown terrain or a level outside 0..9.
+    """
+    import jax
+
+    from jaxloco import evaluation, robot
+    from jaxloco import terrain as terrain_lib
+
+    cfg = terrain_lib.EVALUATION
+    if terrain not in terrain_lib.GENERATORS:
+        raise ValueError(f"build_world_model: argument 'terrain' is {terrain!r}; expected one of "
+                         f"{sorted(terrain_lib.GENERATORS)}")
+    if not 0 <= level < cfg.num_levels:
+        raise ValueError(f"build_world_model: argument 'level' is {level}; expected 0.."
+                         f"{cfg.num_levels - 1}")
+    rows = max(1, math.ceil(length_m / cfg.tile_size))
+    grid = evaluation.build_eval_grid(jax.random.PRNGKey(terrain_seed), cfg, [(terrain, level)],
+                                      rows)
+    hf = terrain_lib.to_hfield(grid, base_depth=cfg.base_depth)
+    rc = robot.RobotConfig(
+        default_joint_angles=tuple(meta["default_joint_angles"]),
+        kp=meta["kp"], kd=meta["kd"], action_scale=meta["action_scale"],
+        torque_limits=tuple(meta["torque_limits"]), joint_lower=tuple(meta["joint_lower"]),
+        joint_upper=tuple(meta["joint_upper"]), start_height=meta["start_height"],
+    )
+    model = robot.build_model(hfield_data=hf.data, hfield_size=hf.size, hfield_pos=hf.pos,
+                              terrain_collision=meta["terrain_collision"], config=rc,
+                              timestep=meta["sim_dt"])
+    spawn = np.asarray(grid.tile_origins[0, 0], np.float64)
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOME_KEYFRAME)
+    model.key_qpos[key, 0:3] = spawn + np.array([0.0, 0.0, meta["start_height"]])
+    return model, spawn

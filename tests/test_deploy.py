@@ -21,6 +21,7 @@ from jaxloco import config as config_lib  # noqa: E402
 from jaxloco import export, play  # noqa: E402
 from jaxloco import terrain as terrain_lib  # noqa: E402
 from jaxloco.env import LocomotionEnv  # noqa: E402
+from jaxloco.play._policy import _onnx_policy  # noqa: E402
 from jaxloco.randomization import NO_RANDOMIZATION  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,7 +39,7 @@ def flat_export(tmp_path_factory) -> Path:
 
 def _walk_observations(meta: dict, policy: play.Policy, steps: int = 30):
     """Observations of a robot walking on flat ground in C MuJoCo: ``(steps, ...)`` each."""
-    model, spawn = play.build_world_model(meta, "flat", 0, length_m=8.0)
+    model, spawn = export.build_world_model(meta, "flat", 0, length_m=8.0)
     spec = play.PolicySpec.from_metadata(meta)
     index = play.world_index(model, spec)
     d = __import__("mujoco").MjData(model)
@@ -64,7 +65,7 @@ def _random_observations(n: int, seed: int = 0):
 def test_onnx_equals_jax_policy(run, tmp_path):
     fn, config, _ = export.load_deterministic_policy(run)
     jax_policy = jax.jit(fn)
-    onnx_policy = play._onnx_policy(export.to_onnx(jax_policy, tmp_path / "policy.onnx"))
+    onnx_policy = _onnx_policy(export.to_onnx(jax_policy, tmp_path / "policy.onnx"))
     # real observations: the ONNX policy walking in C MuJoCo; random ones beside them
     real = _walk_observations(export.policy_metadata(config), onnx_policy, steps=30)
     both = [np.concatenate(x) for x in zip(_random_observations(30), real, strict=True)]
@@ -137,7 +138,7 @@ def test_flat_policy_walks_in_c_mujoco(tmp_path):
 
 def test_zero_policy_does_not_walk():
     meta = export.policy_metadata(config_lib.load_config(FLAT))
-    model, spawn = play.build_world_model(meta, "flat", 0, length_m=8.0)
+    model, spawn = export.build_world_model(meta, "flat", 0, length_m=8.0)
     result = play.run_headless(play.zero_policy(), meta, model, spawn, (1.0, 0.0, 0.0), 5.0)
     assert result["distance_m"] < 0.5
     assert not result["fell"]

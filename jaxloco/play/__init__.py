@@ -1,0 +1,92 @@
+"""Run a policy in plain MuJoCo (the C engine): sim-to-sim, the viewer, headless checks.
+
+Nothing here imports JAX at module level: with an exported policy (``policy.onnx`` + ``policy.json``
+from ``jaxloco.export``, whose format this package reads; it imports ``jaxloco.export``, never the
+reverse) a run needs numpy, mujoco and onnxruntime only. A training run directory
+is run through JAX (the checkpoint), and terrains other than flat are generated with
+``jaxloco.terrain`` (JAX, once, before the run); the physics and the observation are the same.
+
+One control step, as ``jaxloco.env`` does it in MJX:
+
+1. the observation, in numpy, from ``MjData`` (:func:`observe`): base velocities and projected
+   gravity from ``qpos``/``qvel``, the command in the yaw frame, joint angles and velocities, the
+   last action; the 17 x 11 height scan by **ray casting** (``mujoco.mj_ray``, vertical rays
+   against the terrain geom only) at the scan points in the yaw frame; the foot position map from
+   **forward kinematics of the measured joint angles** (the legs' geometry in the JSON);
+2. the policy's action, clipped to ``+-action_clip``;
+3. ``substeps`` physics steps ``mujoco.mj_step``, each with the PD law ``tau = clip(kp (q_default
+   + action_scale a - q) - kd qd, -limit, limit)`` on the measured joints;
+4. the fall test (:func:`fall_state`): a corner of the trunk box below the terrain (the
+   environment's base contact), a hip or thigh closer to the terrain than its radius, or a tilt
+   beyond ``max_tilt``.
+
+Differences from the MJX environment (RESULTS.md, "Sim-to-sim"): the contacts are C MuJoCo's
+(on a heightfield one contact per overlapped cell, each with that cell's normal; MJX keeps at most
+four per geom pair, with upward normals), and the scan reads MuJoCo's triangulated surface where
+the environment interpolates its height array bilinearly (the same on flat ground and on flat
+tops). No domain randomization, noise or action delay (the evaluation's robot).
+
+The package's rooms: ``_spec`` (:class:`PolicySpec`, the numbers of ``policy.json``), ``_policy``
+(ONNX, a run, zeros), ``_world`` (the world and its ids), ``_observe`` (the numpy observation),
+``_run`` (the PD law, falls, :class:`Simulation`, headless, viewer, video), ``_sim2sim``
+(:func:`compare_with_mjx`).
+
+Example::
+
+    policy, meta = load_policy("exported/flat-mlp")          # or a run dir, or a .onnx file
+    model, spawn = load_world(meta, "flat", 0, policy.directory)
+    result = run_headless(policy, meta, model, spawn, command=(1.0, 0.0, 0.0), duration_s=5.0)
+    result["distance_m"], result["fell"]
+"""
+
+from __future__ import annotations
+
+from jaxloco._moved import moved
+from jaxloco.play._observe import (
+    foot_position_map,
+    foot_positions,
+    observe,
+    quat_to_matrix,
+    terrain_heights,
+    yaw_of,
+)
+from jaxloco.play._policy import Policy, load_policy, zero_policy
+from jaxloco.play._run import (
+    Simulation,
+    fall_state,
+    pd_torque,
+    reset_data,
+    run_headless,
+    run_viewer,
+    write_video,
+)
+from jaxloco.play._sim2sim import compare_with_mjx
+from jaxloco.play._spec import PolicySpec
+from jaxloco.play._world import WorldIndex, load_world, world_index
+
+__all__ = [
+    "PolicySpec",
+    "Policy",
+    "WorldIndex",
+    "load_policy",
+    "zero_policy",
+    "load_world",
+    "world_index",
+    "quat_to_matrix",
+    "yaw_of",
+    "foot_positions",
+    "foot_position_map",
+    "terrain_heights",
+    "observe",
+    "pd_torque",
+    "fall_state",
+    "reset_data",
+    "Simulation",
+    "run_headless",
+    "run_viewer",
+    "write_video",
+    "compare_with_mjx",
+]
+
+# The world an export carries is the export's (jaxloco.export); the old paths warn.
+__getattr__ = moved(__name__, dict.fromkeys(("FLAT_WORLD", "build_world_model"), "jaxloco.export"))

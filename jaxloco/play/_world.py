@@ -1,0 +1,122 @@
+"""The world a policy runs in: the export's flat world or one built for a terrain, and the ids of
+its joints, actuators and geoms looked up by name (numpy, no JAX)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from jaxloco import export
+from jaxloco.play._spec import PolicySpec
+
+__all__ = ["load_world", "WorldIndex", "world_index"]
+
+
+def load_world(
+    meta: dict, terrain: str = "flat", level: int = 0, directory: str | Path | None = None,
+    *, length_m: float | None = None,
+) -> tuple[mujoco.MjModel, np.ndarray]:
+    """The world to run in: the export's ``flat_world.mjb`` for flat ground if there (no JAX),
+    else :func:`jaxloco.export.build_world_model` (JAX, once, before the run).
+
+    Args:
+      meta: the policy's ``policy.json`` dict.
+      terrain, level: the terrain tile (see :func:`jaxloco.export.build_world_model`).
+      directory: the policy's directory (an export carries ``flat_world.mjb``).
+      length_m: m of terrain to build along +x (default: ``build_world_model``'s, 64 m, the
+        saved flat world's; ignored for the saved flat world).
+
+    Returns:
+      ``(model, W_spawn (3,))`` as :func:`jaxloco.export.build_world_model`.
+    """
+    saved = None if directory is None else Path(directory) / export.FLAT_WORLD
+    if terrain == "flat" and saved is not None and saved.exists():
+        model = mujoco.MjModel.from_binary_path(str(saved))
+        key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, export.HOME_KEYFRAME)
+        spawn = model.key_qpos[key, 0:3] - np.array([0.0, 0.0, meta["start_height"]])
+        return model, spawn
+    length = {} if length_m is None else {"length_m": length_m}
+    return export.build_world_model(meta, terrain, level, **length)
+
+
+@dataclasses.dataclass(frozen=True)
+class WorldIndex:
+    """Ids and addresses of a compiled world, looked up by name (numpy, no JAX).
+
+    Attributes:
+      qpos_adr, qvel_adr: ``(12,)`` the joints' addresses in order.
+      actuator_ids: ``(12,)`` in joint order.
+      trunk_body: body id of ``trunk``; ``trunk_half_extents`` ``(3,)`` m of its box.
+      terrain_geom: geom id of ``terrain``; ``terrain_group`` its geom group.
+      ray_top: m, world height above every terrain point (rays start there).
+      hip_geoms, thigh_geoms: ``(4,)`` geom ids, FR, FL, RR, RL.
+    """
+
+    qpos_adr: np.ndarray
+    qvel_adr: np.ndarray
+    actuator_ids: np.ndarray
+    trunk_body: int
+    trunk_half_extents: np.ndarray
+    terrain_geom: int
+    terrain_group: int
+    ray_top: float
+    hip_geoms: np.ndarray
+    thigh_geoms: np.ndarray
+
+    @property
+    def geomgroup(self) -> np.ndarray:
+        """``(6,)`` uint8 mask selecting only the terrain's geom group for ``mj_ray``."""
+        mask = np.zeros(6, np.uint8)
+        mask[self.terrain_group] = 1
+        return mask
+
+
+def _name_id(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str) -> int:
+    i = mujoco.mj_name2id(model, obj, name)
+    if i < 0:
+        raise ValueError(f"world_index: the model has no {obj.name[6:].lower()} named {name!r}")
+    return int(i)
+
+
+def world_index(model: mujoco.MjModel, spec: PolicySpec) -> WorldIndex:
+    """Look the world's ids up by the names in ``policy.json``.
+
+    Args:
+      model: the compiled world.
+      spec: the policy's settings (joint and actuator names).
+
+    Returns:
+      The :class:`WorldIndex`.
+
+    Raises:
+      ValueError: a name is missing, or a robot geom shares the terrain's geom group (the scan's
+        rays would hit the robot).
+    """
+    obj = mujoco.mjtObj
+    joints = [_name_id(model, obj.mjOBJ_JOINT, n) for n in spec.joint_names]
+    acts = np.array([_name_id(model, obj.mjOBJ_ACTUATOR, n) for n in spec.actuator_names])
+    trunk = _name_id(model, obj.mjOBJ_BODY, "trunk")
+    terrain = _name_id(model, obj.mjOBJ_GEOM, "terrain")
+    group = int(model.geom_group[terrain])
+    robot_geoms = np.nonzero(model.geom_bodyid >= trunk)[0]
+    if np.any(model.geom_group[robot_geoms] == group):
+        raise ValueError(f"world_index: robot geoms share the terrain's geom group {group}")
+    top = float(model.geom_pos[terrain, 2])
+    if model.geom_type[terrain] == mujoco.mjtGeom.mjGEOM_HFIELD:
+        top += float(model.hfield_size[model.geom_dataid[terrain], 2])
+    legs = ("FR", "FL", "RR", "RL")
+    return WorldIndex(
+        qpos_adr=model.jnt_qposadr[joints].astype(np.int64),
+        qvel_adr=model.jnt_dofadr[joints].astype(np.int64),
+        actuator_ids=acts,
+        trunk_body=trunk,
+        trunk_half_extents=model.geom_size[_name_id(model, obj.mjOBJ_GEOM, "trunk")].copy(),
+        terrain_geom=terrain,
+        terrain_group=group,
+        ray_top=top + 1.0,
+        hip_geoms=np.array([_name_id(model, obj.mjOBJ_GEOM, f"{leg}_hip") for leg in legs]),
+        thigh_geoms=np.array([_name_id(model, obj.mjOBJ_GEOM, f"{leg}_thigh") for leg in legs]),
+    )

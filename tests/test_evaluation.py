@@ -16,6 +16,7 @@ import pytest
 from jaxloco import commands, rewards, terrain
 from jaxloco import evaluation as ev
 from jaxloco.env import EnvConfig
+from jaxloco.evaluation import _policies, _protocol
 from jaxloco.observation import PROPRIO_SLICES
 
 SMALL = ev.EvalConfig(terrains=("smooth",), levels=(0,), num_robots=4, duration_s=2.0,
@@ -101,7 +102,7 @@ def _toy_env(fail_at: int):
 
 
 def test_only_the_first_episode_counts():
-    rollout = ev.make_rollout(_toy_env(fail_at=3), ev._constant_apply, num_steps=10)
+    rollout = ev.make_rollout(_toy_env(fail_at=3), _policies._constant_apply, num_steps=10)
     out = rollout(jnp.ones(1), jax.random.split(jax.random.PRNGKey(0), 2),
                   jnp.zeros(2, jnp.int32), jnp.ones(2))
     assert out.terminated.tolist() == [True, True]
@@ -112,7 +113,7 @@ def test_only_the_first_episode_counts():
 
 
 def test_a_robot_that_never_fails_is_followed_to_the_end():
-    rollout = ev.make_rollout(_toy_env(fail_at=100), ev._constant_apply, num_steps=10)
+    rollout = ev.make_rollout(_toy_env(fail_at=100), _policies._constant_apply, num_steps=10)
     out = rollout(jnp.full(1, 0.5), jax.random.split(jax.random.PRNGKey(0), 1),
                   jnp.zeros(1, jnp.int32), jnp.ones(1))
     assert not out.terminated[0] and int(out.steps[0]) == 10
@@ -145,7 +146,7 @@ def test_eval_env_is_the_nominal_robot_with_only_the_chosen_action_delay():
 
 
 def test_set_commands_points_the_command_in_the_robots_frame():
-    env, task = ev._eval_env(EnvConfig(), SMALL)
+    env, task = ev.make_eval_env(EnvConfig(), SMALL)
     n = 3
     state = jax.vmap(env.reset_at)(jax.random.split(jax.random.PRNGKey(0), n),
                                    jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
@@ -247,11 +248,11 @@ def test_reward_breakdown_terms_add_up_to_the_reward_of_the_steps_walked():
 def test_the_rollout_takes_the_terrain_as_an_argument_not_a_constant():
     """The compiled rollout reads the heightfield from its inputs: no constant in its program is
     anywhere near the grid's size (closing over the environment baked it in as one)."""
-    env, task = ev._eval_env(EnvConfig(), SMALL)
+    env, task = ev.make_eval_env(EnvConfig(), SMALL)
     n = 2
-    lowered = ev._protocol_rollout.lower(
+    lowered = _protocol._protocol_rollout.lower(
         env, ev.DUMMY_ACTIONS["zero"], jax.random.split(jax.random.PRNGKey(0), n),
-        jnp.zeros(n, jnp.int32), jnp.ones(n), apply=ev._constant_apply, num_steps=2)
+        jnp.zeros(n, jnp.int32), jnp.ones(n), apply=_policies._constant_apply, num_steps=2)
     text = lowered.as_text()
     cells = env.grid.heights.size
     assert cells > 10_000  # a check that a grid-sized constant would fail
@@ -334,14 +335,14 @@ def test_random_heading_robots_face_anywhere_and_are_commanded_along_world_x():
     from jaxloco import frames
 
     cfg = dataclasses.replace(SMALL, random_heading=True, num_robots=16)
-    env, _ = ev._eval_env(EnvConfig(), cfg)
+    env, _ = ev.make_eval_env(EnvConfig(), cfg)
     assert env.config.spawn_yaw_range == pytest.approx(np.pi)
     n = 16
     zeros = jnp.zeros(n, jnp.int32)
     state = jax.vmap(env.reset_at)(jax.random.split(jax.random.PRNGKey(0), n), zeros, zeros)
     yaw = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
     assert np.ptp(np.asarray(yaw)) > 3.0
-    state = ev._protocol_commands(env, state, jnp.ones(n))  # what the rollout does
+    state = _protocol._protocol_commands(env, state, jnp.ones(n))  # what the rollout does
     np.testing.assert_allclose(state.W_command[:, :2], np.tile([1.0, 0.0], (n, 1)), atol=1e-6)
     np.testing.assert_allclose(state.W_command[:, 2], yaw, atol=1e-6)  # hold the spawn heading
     rate = commands.resolve_heading(state.W_command, yaw, env.config.commands)[:, 2]
@@ -355,13 +356,13 @@ def test_a_spawn_heading_of_180_degrees_walks_the_protocol_backwards():
     from jaxloco import frames
 
     cfg = dataclasses.replace(SMALL, spawn_heading_deg=180.0, num_robots=4)
-    env, _ = ev._eval_env(EnvConfig(), cfg)
+    env, _ = ev.make_eval_env(EnvConfig(), cfg)
     n = 4
     zeros = jnp.zeros(n, jnp.int32)
     state = jax.vmap(env.reset_at)(jax.random.split(jax.random.PRNGKey(0), n), zeros, zeros)
     yaw = jax.vmap(frames.yaw_of)(state.data.qpos[:, 3:7])
     np.testing.assert_allclose(np.abs(np.asarray(yaw)), np.pi, atol=1e-5)
-    state = ev._protocol_commands(env, state, jnp.ones(n))
+    state = _protocol._protocol_commands(env, state, jnp.ones(n))
     np.testing.assert_allclose(state.W_command[:, :2], np.tile([1.0, 0.0], (n, 1)), atol=1e-6)
     B_command = commands.world_to_local_command(state.W_command, yaw)
     np.testing.assert_allclose(B_command[:, :2], np.tile([-1.0, 0.0], (n, 1)), atol=1e-5)
@@ -369,7 +370,7 @@ def test_a_spawn_heading_of_180_degrees_walks_the_protocol_backwards():
     np.testing.assert_allclose(rate, 0.0, atol=1e-6)
     anywhere = dataclasses.replace(cfg, random_heading=True)
     assert ev.eval_env_config(EnvConfig(), anywhere).spawn_yaw == pytest.approx(np.pi)
-    assert ev._eval_env(EnvConfig(), anywhere)[0].config.spawn_yaw == 0.0
+    assert ev.make_eval_env(EnvConfig(), anywhere)[0].config.spawn_yaw == 0.0
     with pytest.raises(ValueError, match="argument 'spawn_heading_deg' must be finite"):
         dataclasses.replace(SMALL, spawn_heading_deg=float("nan"))
 
@@ -377,12 +378,12 @@ def test_a_spawn_heading_of_180_degrees_walks_the_protocol_backwards():
 def test_the_evaluation_keeps_the_heading_commands_the_policy_was_trained_with():
     """The law: a robot that turns ``delta`` away from its spawn heading is commanded back at
     ``-heading_gain x delta`` (legged_gym's play); without heading commands the rate stays 0."""
-    env, _ = ev._eval_env(EnvConfig(), SMALL)
+    env, _ = ev.make_eval_env(EnvConfig(), SMALL)
     assert env.config.commands.heading == EnvConfig().commands.heading
     n = 3
     zeros = jnp.zeros(n, jnp.int32)
     state = jax.vmap(env.reset_at)(jax.random.split(jax.random.PRNGKey(0), n), zeros, zeros)
-    state = ev._protocol_commands(env, state, jnp.ones(n))
+    state = _protocol._protocol_commands(env, state, jnp.ones(n))
     delta = jnp.array([0.4, -0.2, 0.0])
     rate = commands.resolve_heading(state.W_command, delta, env.config.commands)[:, 2]
     np.testing.assert_allclose(rate, -env.config.commands.heading_gain * delta, atol=1e-6)

@@ -3,7 +3,6 @@ MuJoCo (:class:`~jaxloco.play.Simulation`). Uses JAX."""
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -54,19 +53,13 @@ def compare_with_mjx(
     from jaxloco import evaluation as ev
     from jaxloco import export
     from jaxloco.config import load_config
-    from jaxloco.env import LocomotionEnv
 
     base = load_config(run_dir).env
     cfg = ev.EvalConfig(terrains=(terrain,), levels=(level,), num_robots=num_robots,
                         duration_s=duration_s, velocity=velocity, sweep_terrain=None,
                         batch_size=num_robots, seed=seed, success_distance=success_distance)
-    env_cfg = ev.eval_env_config(base, cfg)
-    task = ev.make_tasks(cfg)
-    rows = max(1, math.ceil((cfg.terrain.tile_size / 2 + env_cfg.spawn_xy_range
-                             + 1.25 * velocity * duration_s) / cfg.terrain.tile_size))
-    grid = ev.build_eval_grid(jax.random.PRNGKey(cfg.terrain_seed), cfg.terrain, task.columns,
-                              rows)
-    env = LocomotionEnv(env_cfg, grid=grid)
+    env, task = ev.make_eval_env(base, cfg)
+    env_cfg = env.config
     policy = ev.load_policy(run_dir, jax.jit(env.reset)(jax.random.PRNGKey(0)).obs)
 
     t0 = time.perf_counter()

@@ -4,7 +4,8 @@
 heightfield and holds the ``mjx.Model``. ``reset(key)`` and ``step(state, action)`` act on **one
 robot** and are pure: ``jax.vmap`` them for a batch (the training loop does), ``jax.jit`` them.
 
-One control step (50 Hz), ``step``, each part a small named method:
+One control step (50 Hz), ``step``, a sequence of named stages (methods, in this order in the
+class too):
 
 1. ``_physics``: the action (clipped to ``+-action_clip``) goes into a short history
    (``action_history_len``) so that the randomized delay (whole 5 ms physics substeps) can pick an
@@ -17,15 +18,17 @@ One control step (50 Hz), ``step``, each part a small named method:
    below the ground), tilt, the ground under the robot, the stability margin;
 3. ``_reward_terms``: the paper's reward terms (``jaxloco.rewards``) with the stability term from
    ``jaxloco.stability`` (CoP by default; CoM, capture point or none for the ablations);
-4. ``_termination`` (base contact, tilt beyond ``max_tilt``) and truncation (time-out) kept apart;
-   within the episode, the command's resampling clock and the pushes (``_update_push``);
+4. ``_episode_end``: termination (``_termination``: base contact, tilt beyond ``max_tilt``) and
+   truncation (time-out) kept apart; then ``_within_episode``: the episode's clocks, the command's
+   resampling, the pushes (``_update_push``) and the step's metrics;
 5. ``_auto_reset``: robots whose episode ended are respawned in place of the stepped state, their
    curriculum level moved by ``jaxloco.curriculum.update_levels``;
 6. ``_observe``: proprioception (48), the height scan in the yaw frame, the foot position map
    from forward kinematics of the measured joint angles, and the privileged critic inputs.
 
 The observation is computed from ``qpos``/``qvel``, the terrain array and the analytic kinematics
-only, so a respawned robot needs no extra physics call.
+only, so a respawned robot needs no extra physics call. The settings are data: ``EnvConfig`` and
+its parts live in ``jaxloco.config`` (``jaxloco.env.EnvConfig`` is the same class).
 
 Privileged critic inputs (``Observation.privileged``, 12 values): foot contact flags (4), friction,
 payload / ``privileged_payload_scale_kg`` (2 kg), the push force / ``privileged_push_scale_n``
@@ -59,6 +62,7 @@ from jaxloco import (
     stability,
 )
 from jaxloco import terrain as terrain_lib
+from jaxloco._static import Static
 from jaxloco.config import (  # the settings are data; the others keep their old paths here
     STABILITY_CRITERIA,  # noqa: F401
     BaseHeightReference,  # noqa: F401
@@ -225,6 +229,31 @@ class _Episode(NamedTuple):
     W_start_xy: jnp.ndarray
 
 
+class _StepKeys(NamedTuple):
+    """The PRNG keys one control step splits from ``EnvState.key``, in the order they are split."""
+
+    next: jax.Array  # the state's key after the step
+    push: jax.Array  # whether a push starts
+    push_force: jax.Array  # its force or velocity
+    command: jax.Array  # the command's resample
+    episode: jax.Array  # the next episode's spawn, where this one ended
+    level: jax.Array  # the curriculum's move of the level
+    observation: jax.Array  # the observation's noise
+
+
+class _Outcome(NamedTuple):
+    """What stages 1-4 of a step give for one robot."""
+
+    data: mjx.Data  # after the physics
+    action_history: jnp.ndarray  # (action_history_len, 12), newest first
+    measurements: Measurements
+    tau: jnp.ndarray  # (12,) N m, the last substep's joint torques
+    reward: jnp.ndarray  # ()
+    reward_terms: rewards.RewardTerms  # weighted, () each
+    termination: jnp.ndarray  # () bool
+    truncation: jnp.ndarray  # () bool
+
+
 def _trunk_test_points(half_extents, grid: tuple[int, int]) -> np.ndarray:
     """``(nx * ny + 4, 3)`` m, trunk frame: a grid over the box's underside and its top corners."""
     hx, hy, hz = half_extents
@@ -290,6 +319,11 @@ class LocomotionEnv:
         cfg = self.config
         return max(1, int(round(cfg.commands.resampling_time / cfg.dt)))
 
+    @property
+    def foot_radius(self) -> float:
+        """m, the radius of the foot spheres (``Measurements.W_feet`` are their centres)."""
+        return self._foot_radius
+
     def without_randomization(self) -> LocomotionEnv:
         """This environment with the nominal robot and exact observations (same terrain and
         model arrays): ``config.randomization`` = ``NO_RANDOMIZATION``, ``config.noise`` = None.
@@ -323,47 +357,6 @@ class LocomotionEnv:
         n = state.step_count.shape
         steps = jax.random.randint(key, n, 0, self.config.max_episode_steps, jnp.int32)
         return state.replace(step_count=steps)
-
-    # ------------------------------------------------------------------ spawning
-    def _sample_episode(self, key, terrain_type, terrain_level) -> _Episode:
-        cfg, rc = self.config, self.config.robot
-        k_params, k_xy, k_yaw, k_q, k_cmd = jax.random.split(key, 5)
-        params = randomization.sample_params(
-            k_params,
-            cfg.randomization,
-            nbody=self.mj_model.nbody,
-            robot_bodies=self._robot_bodies,
-            sim_dt=cfg.sim_dt,
-            default_friction=float(self.mj_model.geom_friction[0, 0]),
-        )
-        origin = self.grid.tile_origins[terrain_level, terrain_type]
-        r = cfg.spawn_xy_range
-        xy = origin[:2] + jax.random.uniform(k_xy, (2,), minval=-r, maxval=r)
-        ry = cfg.spawn_yaw_range
-        yaw = cfg.spawn_yaw + jax.random.uniform(k_yaw, (), minval=-ry, maxval=ry)
-        ground = terrain_lib.sample_heights(self.grid, xy)
-        pos = jnp.concatenate([xy, (ground + rc.start_height)[None]])
-        quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
-        scale_rng = cfg.randomization.init_joint_scale
-        scale = (
-            jnp.ones(12)
-            if scale_rng is None
-            else jax.random.uniform(k_q, (12,), minval=scale_rng[0], maxval=scale_rng[1])
-        )
-        lo, hi = self.index.joint_range[:, 0], self.index.joint_range[:, 1]
-        q = jnp.clip(self.q_default * scale, lo, hi)
-        qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
-        qpos = qpos.at[0:3].set(pos).at[3:7].set(quat).at[self.index.qpos_adr].set(q)
-        qvel = jnp.zeros(self.mj_model.nv, jnp.float32)
-        return _Episode(
-            qpos=qpos,
-            qvel=qvel,
-            W_command=commands.sample_command(k_cmd, cfg.commands),
-            params=params,
-            terrain_type=jnp.asarray(terrain_type, jnp.int32),
-            terrain_level=jnp.asarray(terrain_level, jnp.int32),
-            W_start_xy=xy,
-        )
 
     def reset(self, key: jax.Array) -> EnvState:
         """A new episode for one robot: terrain type drawn by the grid's proportions (each robot
@@ -436,117 +429,48 @@ class LocomotionEnv:
             metrics=metrics,
         )
 
-    # ------------------------------------------------------------------ measurement
-    def _measure_base(self, qpos, qvel, W_command) -> BaseState:
-        """The ``BaseState`` of ``qpos (nq,)``, ``qvel (nv,)`` and the stored command ``(3,)``."""
-        cfg, idx = self.config, self.index
-        quat = qpos[3:7]
-        yaw = frames.yaw_of(quat)
-        return BaseState(
-            W_p=qpos[0:3],
-            quat=quat,
-            B_v=frames.rotate_inverse(quat, qvel[0:3]),
-            B_w=qvel[3:6],
-            B_g=frames.rotate_inverse(quat, jnp.array([0.0, 0.0, -1.0])),
-            yaw=yaw,
-            q=qpos[idx.qpos_adr],
-            qd=qvel[idx.qvel_adr],
-            B_command=commands.command_observation(
-                commands.resolve_heading(W_command, yaw, cfg.commands), yaw, cfg.commands.mode
-            ),
-        )
+    # -------------------------------------------------- the step, stage by stage
+    def step(self, state: EnvState, action: jnp.ndarray) -> EnvState:
+        """Advance one robot by one control step (with auto-reset at the episode's end).
 
-    def _measure(self, model, data, W_command) -> Measurements:
-        """Everything the rewards and the termination read after the physics of one step."""
-        cfg = self.config
-        base = self._measure_base(data.qpos, data.qvel, W_command)
-        W_f_feet = robot.foot_contact_forces(model, data, self.index)
-        in_contact = W_f_feet[:, 2] > cfg.min_contact_force
-        # hip, thigh, calf and foot origins of each leg from the measured angles, world frame
-        W_links = base.W_p + frames.rotate(
-            base.quat[None, None], kinematics.leg_body_positions(base.q)
-        )
-        W_feet = W_links[:, 3]
-        return Measurements(
-            base=base,
-            W_f_feet=W_f_feet,
-            in_contact=in_contact,
-            W_feet=W_feet,
-            n_collisions=self._leg_collisions(model, data, W_links),
-            base_contact=self._base_contact(base),
-            tilt=jnp.arccos(jnp.clip(-base.B_g[2], -1.0, 1.0)),
-            ground=self._ground_under_robot(data.qpos, base.yaw, W_feet, in_contact),
-            margin=self._stability_margin(data, W_feet, W_f_feet, in_contact),
-        )
+        The stages, in order: 1. physics (:meth:`_physics`), 2. measurement (:meth:`_measure`),
+        3. reward (:meth:`_reward_terms`, weighted by ``rewards.total_reward``), 4. termination
+        and truncation (:meth:`_episode_end`), then within the episode the command's resampling,
+        the pushes and the step's metrics (:meth:`_within_episode`), 5. reset where the episode
+        ended (:meth:`_auto_reset`), 6. the next observation (:meth:`_observe`).
 
-    def _base_contact(self, base: BaseState) -> jnp.ndarray:
-        """``()`` bool: a trunk test point (``trunk_contact_grid``) is below the terrain."""
-        W_points = base.W_p + frames.rotate(base.quat, self._trunk_corners)
-        ground = terrain_lib.sample_heights(self.grid, W_points[:, :2])
-        return jnp.any(W_points[:, 2] < ground)
+        Args:
+          state: the robot's state.
+          action: ``(12,)`` policy output, clipped to ``+-config.action_clip``; joint targets are
+            ``q_default + config.robot.action_scale * action``.
 
-    # ------------------------------------------------------------------ observation
-    def _observe(self, key, qpos, qvel, W_command, last_action, params, push, contact):
-        cfg, s = self.config, self.config.obs_scales
-        base = self._measure_base(qpos, qvel, W_command)
-        k = jax.random.split(key, 7)
-        n = cfg.noise
-
-        def noisy(i, x, scale):
-            if n is None:
-                return x
-            return x + jax.random.uniform(k[i], x.shape, minval=-scale, maxval=scale)
-
-        q_meas = noisy(3, base.q, 0.0 if n is None else n.dof_pos)
-        proprio = jnp.concatenate(
-            [
-                noisy(0, base.B_v, 0.0 if n is None else n.lin_vel) * s.lin_vel,
-                noisy(1, base.B_w, 0.0 if n is None else n.ang_vel) * s.ang_vel,
-                noisy(2, base.B_g, 0.0 if n is None else n.gravity),
-                base.B_command * jnp.asarray(s.command),
-                (q_meas - self.q_default) * s.dof_pos,
-                noisy(4, base.qd, 0.0 if n is None else n.dof_vel) * s.dof_vel,
-                last_action,
-            ]
-        )
-        scan = terrain_lib.height_scan(
-            self.grid, base.W_p, base.yaw, self.scan_xy, drift=params.heightmap_drift
-        )
-        scan = scan.at[..., 2].set(noisy(5, scan[..., 2], 0.0 if n is None else n.height))
-        fmap = footmap.foot_map_from_joints(
-            q_meas,
-            base.quat,
-            self._scan_axes,
-            weight=cfg.footmap.weight,
-            sigma=cfg.footmap.sigma,
-        )
-        privileged = jnp.concatenate(
-            [
-                contact,
-                params.friction[None],
-                params.payload[None] / cfg.privileged_payload_scale_kg,
-                push / cfg.privileged_push_scale_n,
-                base.B_v,
-            ]
-        )
-        return Observation(proprio=proprio, scan_xyz=scan, footmap=fmap, privileged=privileged)
-
-    def measure(self, state: EnvState) -> Measurements:
-        """The :class:`Measurements` of one robot's ``state`` (unbatched; ``jax.vmap`` for a
-        batch): what the rewards of the step that led to it read, recomputed from ``state.data``
-        with the robot's randomized model (contact forces, forward-kinematics foot positions,
-        ...). After a step that ended an episode they are those of the next episode's spawn.
+        Returns:
+          The next state. Where the episode ended (``termination`` or ``truncation``), the state
+          is already the next episode's first; ``reward`` and the flags belong to the step taken.
         """
-        model = randomization.apply_to_model(self.model, state.params, self.index.trunk_body)
-        return self._measure(model, state.data, state.W_command)
+        cfg = self.config
+        keys = _StepKeys(*jax.random.split(state.key, len(_StepKeys._fields)))
+        action = jnp.clip(action, -cfg.action_clip, cfg.action_clip)
+        data, taus, history, model = self._physics(state, action)  # 1. physics
+        m = self._measure(model, data, state.W_command)  # 2. measurement
+        terms = self._reward_terms(m, state, action, taus[-1])  # 3. reward
+        reward, weighted = rewards.total_reward(terms, cfg.rewards, cfg.dt)
+        termination, truncation = self._episode_end(m, data.qpos, state.step_count + 1)  # 4.
+        stepped = self._within_episode(keys, state, _Outcome(
+            data, history, m, taus[-1], reward, weighted, termination, truncation))
+        done = termination | truncation
+        nxt = self._auto_reset(keys.episode, keys.level, state, stepped, done,  # 5. reset
+                               stepped.metrics.distance)
+        contact = jnp.where(done, jnp.zeros(4), m.in_contact.astype(jnp.float32))
+        return nxt.replace(obs=self._observe(  # 6. observation
+            keys.observation, nxt.data.qpos, nxt.data.qvel, nxt.W_command,
+            nxt.action_history[0], nxt.params, nxt.push_force, contact))
 
-    @property
-    def foot_radius(self) -> float:
-        """m, the radius of the foot spheres (``Measurements.W_feet`` are their centres)."""
-        return self._foot_radius
-
-    # ------------------------------------------------------------------ step
+    # -------------------------------------------------- 1. physics
     def _physics(self, state: EnvState, action: jnp.ndarray):
+        """``(data, taus (substeps, 12) N m, action history, the robot's model)`` after the
+        ``substeps`` physics steps of one control step: the PD law on the (delayed) action, the
+        push force on the trunk, ``mjx.step`` on the robot's randomized model."""
         cfg, rc, idx = self.config, self.config.robot, self.index
         history = jnp.concatenate([action[None], state.action_history[:-1]], axis=0)
         model = randomization.apply_to_model(self.model, state.params, idx.trunk_body)
@@ -579,6 +503,75 @@ class LocomotionEnv:
         data, taus = jax.lax.scan(substep, state.data, jnp.arange(cfg.substeps))
         return data, taus, history, model
 
+    # -------------------------------------------------- 2. measurement
+    def _measure(self, model, data, W_command) -> Measurements:
+        """Everything the rewards and the termination read after the physics of one step."""
+        cfg = self.config
+        base = self._measure_base(data.qpos, data.qvel, W_command)
+        W_f_feet = robot.foot_contact_forces(model, data, self.index)
+        in_contact = W_f_feet[:, 2] > cfg.min_contact_force
+        # hip, thigh, calf and foot origins of each leg from the measured angles, world frame
+        W_links = base.W_p + frames.rotate(
+            base.quat[None, None], kinematics.leg_body_positions(base.q)
+        )
+        W_feet = W_links[:, 3]
+        return Measurements(
+            base=base,
+            W_f_feet=W_f_feet,
+            in_contact=in_contact,
+            W_feet=W_feet,
+            n_collisions=self._leg_collisions(model, data, W_links),
+            base_contact=self._base_contact(base),
+            tilt=jnp.arccos(jnp.clip(-base.B_g[2], -1.0, 1.0)),
+            ground=self._ground_under_robot(data.qpos, base.yaw, W_feet, in_contact),
+            margin=self._stability_margin(data, W_feet, W_f_feet, in_contact),
+        )
+
+    def _measure_base(self, qpos, qvel, W_command) -> BaseState:
+        """The ``BaseState`` of ``qpos (nq,)``, ``qvel (nv,)`` and the stored command ``(3,)``."""
+        cfg, idx = self.config, self.index
+        quat = qpos[3:7]
+        yaw = frames.yaw_of(quat)
+        return BaseState(
+            W_p=qpos[0:3],
+            quat=quat,
+            B_v=frames.rotate_inverse(quat, qvel[0:3]),
+            B_w=qvel[3:6],
+            B_g=frames.rotate_inverse(quat, jnp.array([0.0, 0.0, -1.0])),
+            yaw=yaw,
+            q=qpos[idx.qpos_adr],
+            qd=qvel[idx.qvel_adr],
+            B_command=commands.command_observation(
+                commands.resolve_heading(W_command, yaw, cfg.commands), yaw, cfg.commands.mode
+            ),
+        )
+
+    def _base_contact(self, base: BaseState) -> jnp.ndarray:
+        """``()`` bool: a trunk test point (``trunk_contact_grid``) is below the terrain."""
+        W_points = base.W_p + frames.rotate(base.quat, self._trunk_corners)
+        ground = terrain_lib.sample_heights(self.grid, W_points[:, :2])
+        return jnp.any(W_points[:, 2] < ground)
+
+    def _leg_collisions(self, model, data, W_links) -> jnp.ndarray:
+        """Number of thighs and calves touching the terrain (the collision penalty's count)."""
+        if self._legs_collide:
+            return robot.collision_counts(model, data, self.index)
+        thigh, knee, foot = W_links[:, 1], W_links[:, 2], W_links[:, 3]
+        points = jnp.stack([(thigh + knee) / 2, knee, (knee + foot) / 2], axis=1)  # (4, 3, 3)
+        ground = terrain_lib.sample_heights(self.grid, points[..., :2])
+        touch = points[..., 2] - self.config.leg_radius < ground
+        thigh_hit = touch[:, 0] | touch[:, 1]
+        calf_hit = touch[:, 2]
+        return jnp.sum(thigh_hit) + jnp.sum(calf_hit)
+
+    def _ground_under_robot(self, qpos, yaw, W_feet, in_contact) -> jnp.ndarray:
+        """``()`` m, the ground height the base-height reward measures from (see EnvConfig)."""
+        if self.config.base_height_reference == "scan_mean":
+            W_scan = qpos[0:2] + frames.yaw_to_world_xy(self.scan_xy, yaw)
+            return jnp.mean(terrain_lib.sample_heights(self.grid, W_scan))
+        w = jnp.where(jnp.any(in_contact), in_contact.astype(jnp.float32), 1.0)
+        return jnp.sum(w * W_feet[:, 2]) / jnp.sum(w) - self._foot_radius
+
     def _stability_margin(self, data, W_feet, W_f_feet, in_contact):
         crit = self.config.stability
         if crit == "none":
@@ -600,72 +593,16 @@ class LocomotionEnv:
             com[:2] - base_xy, data.qvel[0:2], height, feet_xy, in_contact
         )
 
-    def step(self, state: EnvState, action: jnp.ndarray) -> EnvState:
-        """Advance one robot by one control step (with auto-reset at the episode's end).
-
-        physics -> ``_measure`` -> ``_reward_terms`` -> ``_termination`` -> commands and pushes
-        within the episode -> ``_auto_reset`` -> ``_observe``.
-
-        Args:
-          state: the robot's state.
-          action: ``(12,)`` policy output, clipped to ``+-config.action_clip``; joint targets are
-            ``q_default + config.robot.action_scale * action``.
-
-        Returns:
-          The next state. Where the episode ended (``termination`` or ``truncation``), the state
-          is already the next episode's first; ``reward`` and the flags belong to the step taken.
+    def measure(self, state: EnvState) -> Measurements:
+        """The :class:`Measurements` of one robot's ``state`` (unbatched; ``jax.vmap`` for a
+        batch): what the rewards of the step that led to it read, recomputed from ``state.data``
+        with the robot's randomized model (contact forces, forward-kinematics foot positions,
+        ...). After a step that ended an episode they are those of the next episode's spawn.
         """
-        cfg = self.config
-        key, k_push, k_pushf, k_cmd, k_ep, k_lvl, k_obs = jax.random.split(state.key, 7)
-        action = jnp.clip(action, -cfg.action_clip, cfg.action_clip)
-        data, taus, history, model = self._physics(state, action)
-        m = self._measure(model, data, state.W_command)
-        terms = self._reward_terms(m, state, action, taus[-1])
-        reward, weighted = rewards.total_reward(terms, cfg.rewards, cfg.dt)
+        model = randomization.apply_to_model(self.model, state.params, self.index.trunk_body)
+        return self._measure(model, state.data, state.W_command)
 
-        step_count = state.step_count + 1
-        termination = self._termination(m, data.qpos)
-        truncation = (step_count >= cfg.max_episode_steps) & ~termination
-        done = termination | truncation
-
-        # within the episode: the command's resampling clock, pushes
-        resample = ((step_count + state.resample_phase) % self._resample_period) == 0
-        W_command = commands.resample_where(k_cmd, state.W_command, resample, cfg.commands)
-        push_force, push_left, kick, kick_vel = self._update_push(k_push, k_pushf, state)
-        qpos = data.qpos
-        qvel = data.qvel.at[0:2].set(jnp.where(kick, kick_vel, data.qvel[0:2]))
-        distance = jnp.linalg.norm(qpos[0:2] - state.W_start_xy)
-        stepped = state.replace(
-            data=data.replace(
-                qpos=jnp.where(jnp.isfinite(qpos), qpos, 0.0),
-                qvel=jnp.where(jnp.isfinite(qvel), qvel, 0.0),
-            ),
-            reward=reward,
-            termination=termination.astype(jnp.float32),
-            truncation=truncation.astype(jnp.float32),
-            W_command=W_command,
-            action_history=history,
-            last_qd=m.base.qd,
-            push_force=push_force,
-            push_steps_left=push_left,
-            step_count=step_count,
-            key=key,
-            metrics=self._metrics(m, state, weighted, distance, done, taus[-1]),
-        )
-        nxt = self._auto_reset(k_ep, k_lvl, state, stepped, done, distance)
-        contact = jnp.where(done, jnp.zeros(4), m.in_contact.astype(jnp.float32))
-        obs = self._observe(
-            k_obs,
-            nxt.data.qpos,
-            nxt.data.qvel,
-            nxt.W_command,
-            nxt.action_history[0],
-            nxt.params,
-            nxt.push_force,
-            contact,
-        )
-        return nxt.replace(obs=obs)
-
+    # -------------------------------------------------- 3. reward
     def _reward_terms(self, m: Measurements, state: EnvState, action, tau) -> rewards.RewardTerms:
         """The paper's reward terms, unweighted, of a step from ``state`` with ``action (12,)``
         that ended in the measurements ``m`` with the joint torques ``tau (12,)`` N m."""
@@ -690,10 +627,79 @@ class LocomotionEnv:
             ),
         )
 
+    # -------------------------------------------------- 4. termination; within the episode
+    def _episode_end(self, m: Measurements, qpos,
+                     step_count) -> tuple[jnp.ndarray, jnp.ndarray]:
+        """``(termination, truncation)``, ``()`` bool each, kept apart: the episode fails (base
+        contact, tilt beyond ``max_tilt``, a non-finite ``qpos``), or it times out at
+        ``max_episode_steps`` without failing (``step_count``: steps taken, this one included)."""
+        termination = self._termination(m, qpos)
+        truncation = (step_count >= self.config.max_episode_steps) & ~termination
+        return termination, truncation
+
     def _termination(self, m: Measurements, qpos) -> jnp.ndarray:
         """``()`` bool: the episode fails (base contact, tilt beyond ``max_tilt``, or a
         non-finite ``qpos``)."""
         return m.base_contact | (m.tilt > self.config.max_tilt) | ~jnp.all(jnp.isfinite(qpos))
+
+    def _within_episode(self, keys: _StepKeys, state: EnvState, out: _Outcome) -> EnvState:
+        """The stepped state within its episode (``obs`` not yet updated): the episode clock, the
+        command's resampling clock, the pushes (``_update_push``; a velocity kick sets the base's
+        horizontal velocity), the step's reward, flags and metrics; non-finite ``qpos`` /
+        ``qvel`` entries are zeroed (the step has already terminated the episode)."""
+        cfg = self.config
+        step_count = state.step_count + 1
+        resample = ((step_count + state.resample_phase) % self._resample_period) == 0
+        W_command = commands.resample_where(keys.command, state.W_command, resample, cfg.commands)
+        push_force, push_left, kick, kick_vel = self._update_push(keys.push, keys.push_force,
+                                                                  state)
+        qpos = out.data.qpos
+        qvel = out.data.qvel.at[0:2].set(jnp.where(kick, kick_vel, out.data.qvel[0:2]))
+        distance = jnp.linalg.norm(qpos[0:2] - state.W_start_xy)
+        done = out.termination | out.truncation
+        return state.replace(
+            data=out.data.replace(
+                qpos=jnp.where(jnp.isfinite(qpos), qpos, 0.0),
+                qvel=jnp.where(jnp.isfinite(qvel), qvel, 0.0),
+            ),
+            reward=out.reward,
+            termination=out.termination.astype(jnp.float32),
+            truncation=out.truncation.astype(jnp.float32),
+            W_command=W_command,
+            action_history=out.action_history,
+            last_qd=out.measurements.base.qd,
+            push_force=push_force,
+            push_steps_left=push_left,
+            step_count=step_count,
+            key=keys.next,
+            metrics=self._metrics(out.measurements, state, out.reward_terms, distance, done,
+                                  out.tau),
+        )
+
+    def _update_push(self, k_start, k_force, state: EnvState):
+        """The push of this control step: ``(force (3,) N, steps left, start, velocity (2,))``.
+
+        Velocity pushes (legged_gym) start with probability ``dt / push_interval_s`` and set the
+        base's horizontal velocity to ``velocity`` (m/s, world frame) where ``start``; force
+        pushes hold ``force`` on the trunk for ``push_duration_s``.
+        """
+        rcfg, dt = self.config.randomization, self.config.dt
+        left = jnp.maximum(state.push_steps_left - 1, 0)
+        rate = dt / rcfg.push_interval_s
+        no_kick = (jnp.bool_(False), jnp.zeros(2, jnp.float32))
+        if rcfg.push_velocity_mps is not None and rcfg.push_force_n is None:
+            start = jax.random.uniform(k_start) < rate
+            v = rcfg.push_velocity_mps
+            kick = jax.random.uniform(k_force, (2,), minval=-v, maxval=v)
+            return jnp.zeros(3), jnp.int32(0), start, kick
+        if rcfg.push_force_n is None:
+            return jnp.zeros(3), jnp.int32(0), *no_kick
+        start = (left == 0) & (jax.random.uniform(k_start) < rate)
+        f = rcfg.push_force_n
+        new_force = jax.random.uniform(k_force, (3,), minval=-f, maxval=f)
+        duration = jnp.int32(max(1, round(rcfg.push_duration_s / dt)))
+        force = jnp.where(start, new_force, jnp.where(left > 0, state.push_force, 0.0))
+        return force, jnp.where(start, duration, left), *no_kick
 
     def _metrics(self, m: Measurements, state, weighted, distance, done, tau) -> EnvMetrics:
         """The step's ``EnvMetrics`` (``state``: the state the step started from)."""
@@ -720,6 +726,7 @@ class LocomotionEnv:
             heading_error=heading_error,
         )
 
+    # -------------------------------------------------- 5. reset
     def _auto_reset(self, k_episode, k_level, prev: EnvState, nxt: EnvState, done, distance):
         """Where ``done``: the curriculum moves the level, then a fresh episode replaces ``nxt``.
 
@@ -775,50 +782,91 @@ class LocomotionEnv:
             ),
         )
 
-    def _ground_under_robot(self, qpos, yaw, W_feet, in_contact) -> jnp.ndarray:
-        """``()`` m, the ground height the base-height reward measures from (see EnvConfig)."""
-        if self.config.base_height_reference == "scan_mean":
-            W_scan = qpos[0:2] + frames.yaw_to_world_xy(self.scan_xy, yaw)
-            return jnp.mean(terrain_lib.sample_heights(self.grid, W_scan))
-        w = jnp.where(jnp.any(in_contact), in_contact.astype(jnp.float32), 1.0)
-        return jnp.sum(w * W_feet[:, 2]) / jnp.sum(w) - self._foot_radius
+    def _sample_episode(self, key, terrain_type, terrain_level) -> _Episode:
+        cfg, rc = self.config, self.config.robot
+        k_params, k_xy, k_yaw, k_q, k_cmd = jax.random.split(key, 5)
+        params = randomization.sample_params(
+            k_params,
+            cfg.randomization,
+            nbody=self.mj_model.nbody,
+            robot_bodies=self._robot_bodies,
+            sim_dt=cfg.sim_dt,
+            default_friction=float(self.mj_model.geom_friction[0, 0]),
+        )
+        origin = self.grid.tile_origins[terrain_level, terrain_type]
+        r = cfg.spawn_xy_range
+        xy = origin[:2] + jax.random.uniform(k_xy, (2,), minval=-r, maxval=r)
+        ry = cfg.spawn_yaw_range
+        yaw = cfg.spawn_yaw + jax.random.uniform(k_yaw, (), minval=-ry, maxval=ry)
+        ground = terrain_lib.sample_heights(self.grid, xy)
+        pos = jnp.concatenate([xy, (ground + rc.start_height)[None]])
+        quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+        scale_rng = cfg.randomization.init_joint_scale
+        scale = (
+            jnp.ones(12)
+            if scale_rng is None
+            else jax.random.uniform(k_q, (12,), minval=scale_rng[0], maxval=scale_rng[1])
+        )
+        lo, hi = self.index.joint_range[:, 0], self.index.joint_range[:, 1]
+        q = jnp.clip(self.q_default * scale, lo, hi)
+        qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
+        qpos = qpos.at[0:3].set(pos).at[3:7].set(quat).at[self.index.qpos_adr].set(q)
+        qvel = jnp.zeros(self.mj_model.nv, jnp.float32)
+        return _Episode(
+            qpos=qpos,
+            qvel=qvel,
+            W_command=commands.sample_command(k_cmd, cfg.commands),
+            params=params,
+            terrain_type=jnp.asarray(terrain_type, jnp.int32),
+            terrain_level=jnp.asarray(terrain_level, jnp.int32),
+            W_start_xy=xy,
+        )
 
-    def _leg_collisions(self, model, data, W_links) -> jnp.ndarray:
-        """Number of thighs and calves touching the terrain (the collision penalty's count)."""
-        if self._legs_collide:
-            return robot.collision_counts(model, data, self.index)
-        thigh, knee, foot = W_links[:, 1], W_links[:, 2], W_links[:, 3]
-        points = jnp.stack([(thigh + knee) / 2, knee, (knee + foot) / 2], axis=1)  # (4, 3, 3)
-        ground = terrain_lib.sample_heights(self.grid, points[..., :2])
-        touch = points[..., 2] - self.config.leg_radius < ground
-        thigh_hit = touch[:, 0] | touch[:, 1]
-        calf_hit = touch[:, 2]
-        return jnp.sum(thigh_hit) + jnp.sum(calf_hit)
+    # -------------------------------------------------- 6. observation
+    def _observe(self, key, qpos, qvel, W_command, last_action, params, push, contact):
+        cfg, s = self.config, self.config.obs_scales
+        base = self._measure_base(qpos, qvel, W_command)
+        k = jax.random.split(key, 7)
+        n = cfg.noise
 
-    def _update_push(self, k_start, k_force, state: EnvState):
-        """The push of this control step: ``(force (3,) N, steps left, start, velocity (2,))``.
+        def noisy(i, x, scale):
+            if n is None:
+                return x
+            return x + jax.random.uniform(k[i], x.shape, minval=-scale, maxval=scale)
 
-        Velocity pushes (legged_gym) start with probability ``dt / push_interval_s`` and set the
-        base's horizontal velocity to ``velocity`` (m/s, world frame) where ``start``; force
-        pushes hold ``force`` on the trunk for ``push_duration_s``.
-        """
-        rcfg, dt = self.config.randomization, self.config.dt
-        left = jnp.maximum(state.push_steps_left - 1, 0)
-        rate = dt / rcfg.push_interval_s
-        no_kick = (jnp.bool_(False), jnp.zeros(2, jnp.float32))
-        if rcfg.push_velocity_mps is not None and rcfg.push_force_n is None:
-            start = jax.random.uniform(k_start) < rate
-            v = rcfg.push_velocity_mps
-            kick = jax.random.uniform(k_force, (2,), minval=-v, maxval=v)
-            return jnp.zeros(3), jnp.int32(0), start, kick
-        if rcfg.push_force_n is None:
-            return jnp.zeros(3), jnp.int32(0), *no_kick
-        start = (left == 0) & (jax.random.uniform(k_start) < rate)
-        f = rcfg.push_force_n
-        new_force = jax.random.uniform(k_force, (3,), minval=-f, maxval=f)
-        duration = jnp.int32(max(1, round(rcfg.push_duration_s / dt)))
-        force = jnp.where(start, new_force, jnp.where(left > 0, state.push_force, 0.0))
-        return force, jnp.where(start, duration, left), *no_kick
+        q_meas = noisy(3, base.q, 0.0 if n is None else n.dof_pos)
+        proprio = jnp.concatenate(
+            [
+                noisy(0, base.B_v, 0.0 if n is None else n.lin_vel) * s.lin_vel,
+                noisy(1, base.B_w, 0.0 if n is None else n.ang_vel) * s.ang_vel,
+                noisy(2, base.B_g, 0.0 if n is None else n.gravity),
+                base.B_command * jnp.asarray(s.command),
+                (q_meas - self.q_default) * s.dof_pos,
+                noisy(4, base.qd, 0.0 if n is None else n.dof_vel) * s.dof_vel,
+                last_action,
+            ]
+        )
+        scan = terrain_lib.height_scan(
+            self.grid, base.W_p, base.yaw, self.scan_xy, drift=params.heightmap_drift
+        )
+        scan = scan.at[..., 2].set(noisy(5, scan[..., 2], 0.0 if n is None else n.height))
+        fmap = footmap.foot_map_from_joints(
+            q_meas,
+            base.quat,
+            self._scan_axes,
+            weight=cfg.footmap.weight,
+            sigma=cfg.footmap.sigma,
+        )
+        privileged = jnp.concatenate(
+            [
+                contact,
+                params.friction[None],
+                params.payload[None] / cfg.privileged_payload_scale_kg,
+                push / cfg.privileged_push_scale_n,
+                base.B_v,
+            ]
+        )
+        return Observation(proprio=proprio, scan_xyz=scan, footmap=fmap, privileged=privileged)
 
 
 _ARRAY_FIELDS = ("model", "grid", "_data0", "q_default", "scan_xy", "_scan_axes", "_trunk_corners")
@@ -827,12 +875,15 @@ _ARRAY_FIELDS = ("model", "grid", "_data0", "q_default", "scan_xy", "_scan_axes"
 def _flatten_env(env: LocomotionEnv):
     children = tuple(getattr(env, f) for f in _ARRAY_FIELDS)
     static = {k: v for k, v in env.__dict__.items() if k not in _ARRAY_FIELDS}
-    return children, _Static(static)
+    # compared by value: two environments of equal configs (and grids of equal shapes) share
+    # one compilation of every jitted function that takes them as an argument
+    key = tuple((k, _fingerprint(v)) for k, v in sorted(static.items()))
+    return children, Static(static, key=key)
 
 
-def _unflatten_env(static: _Static, children) -> LocomotionEnv:
+def _unflatten_env(static: Static, children) -> LocomotionEnv:
     env = object.__new__(LocomotionEnv)
-    env.__dict__.update(static.values)
+    env.__dict__.update(static.value)
     env.__dict__.update(zip(_ARRAY_FIELDS, children, strict=True))
     return env
 
@@ -854,27 +905,9 @@ def _fingerprint(value):
     return value
 
 
-class _Static:
-    """The environment's non-array attributes, compared by value (jit's cache key).
-
-    Two environments built from equal configs (and grids of equal shapes) have equal static
-    parts, so jitted functions that take the environment as an argument compile once for both.
-    """
-
-    def __init__(self, values: dict):
-        self.values = values
-        self._key = tuple((k, _fingerprint(v)) for k, v in sorted(values.items()))
-
-    def __eq__(self, other):
-        return isinstance(other, _Static) and self._key == other._key
-
-    def __hash__(self):
-        return hash(self._key)
-
-
 # The environment is a pytree whose leaves are the MJX model and the terrain arrays, so jitted
 # functions take it as an argument instead of baking megabytes of heightfield into the compiled
-# program as constants; its static part compares by value (``_Static``).
+# program as constants; its static part compares by value (``jaxloco._static.Static``).
 jax.tree_util.register_pytree_node(LocomotionEnv, _flatten_env, _unflatten_env)
 
 

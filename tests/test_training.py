@@ -29,6 +29,7 @@ from jaxloco import config as config_lib
 from jaxloco.networks import NetworkConfig
 from jaxloco.observation import Observation
 from jaxloco.ppo import PPOConfig
+from jaxloco.training import _iteration, _records
 
 # --------------------------------------------------------------------------------------------
 # A tiny environment with LocomotionEnv's interface
@@ -478,12 +479,12 @@ def test_init_carry_starts_each_robot_on_its_saved_tile():
     with pytest.raises(ValueError, match=r"'tiles' must be two \(4,\) int arrays"):
         training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0), tiles=(types[:3], levels[:3]))
     good = {"curriculum": {"terrain_type": types.tolist(), "terrain_level": levels.tolist()}}
-    got = training._saved_tiles(good, cfg, num_levels=3, num_types=6)
+    got = _iteration._saved_tiles(good, cfg, num_levels=3, num_types=6)
     np.testing.assert_array_equal(got[0], types)
     np.testing.assert_array_equal(got[1], levels)
     for meta in ({}, {"curriculum": {"terrain_type": [0], "terrain_level": [0]}},
                  {"curriculum": {"terrain_type": types.tolist(), "terrain_level": [0, 0, 0, 3]}}):
-        assert training._saved_tiles(meta, cfg, num_levels=3, num_types=6) is None
+        assert _iteration._saved_tiles(meta, cfg, num_levels=3, num_types=6) is None
     assert training.curriculum_of(carry._replace(env_state=object())) is None
 
 
@@ -493,7 +494,7 @@ def test_the_learning_curve_gains_a_heading_panel_where_the_run_has_heading_erro
     def width(rows, name):
         metrics = tmp_path / f"{name}.jsonl"
         metrics.write_text("".join(json.dumps(r) + "\n" for r in rows))
-        training._plot_learning_curve(metrics, tmp_path / f"{name}.png")
+        _records._plot_learning_curve(metrics, tmp_path / f"{name}.png")
         header = (tmp_path / f"{name}.png").read_bytes()[:24]
         assert header[:4] == b"\x89PNG"
         return int.from_bytes(header[16:20], "big")

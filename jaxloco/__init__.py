@@ -1,26 +1,30 @@
 """jaxloco: pure-JAX locomotion primitives for quadrupeds and an MJX training loop.
 
 The primitive modules (``frames``, ``stability``, ``commands``, ``kinematics``, ``footmap``,
-``terrain``) and ``distributions`` need only jax; import them directly, e.g.
-``from jaxloco.stability import cop_margin``.
+``terrain``, ``rewards``, ``randomization``) and ``distributions`` need only jax; import them
+directly, e.g. ``from jaxloco.stability import cop_margin``. A run's configuration
+(``jaxloco.config``) is plain data that needs jax and numpy alone. ``docs/architecture.md`` draws
+the layers; ``import jaxloco`` imports nothing and changes nothing in the interpreter.
 """
 
-from jaxloco import _quiet_mjx  # stdlib only: keeps mjx's "no warp installed" notice quiet
-
-_quiet_mjx.install()
-
 __all__ = [
+    "checkpoint",
+    "cli",
     "commands",
+    "config",
     "curriculum",
     "distributions",
     "env",
     "evaluation",
+    "export",
     "footmap",
     "frames",
     "kinematics",
+    "learner",
     "networks",
     "normalization",
     "observation",
+    "play",
     "ppo",
     "randomization",
     "rewards",

@@ -48,7 +48,6 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from flax import struct
-from mujoco import mjx
 
 from jaxloco import (
     commands,
@@ -62,6 +61,7 @@ from jaxloco import (
     stability,
 )
 from jaxloco import terrain as terrain_lib
+from jaxloco._quiet_mjx import warp_notice_hidden
 from jaxloco._static import Static
 from jaxloco.config import (  # the settings are data; the others keep their old paths here
     STABILITY_CRITERIA,  # noqa: F401
@@ -72,6 +72,9 @@ from jaxloco.config import (  # the settings are data; the others keep their old
     StabilityCriterion,  # noqa: F401
 )
 from jaxloco.observation import Observation
+
+with warp_notice_hidden():  # mjx prints a notice when the optional warp backend is missing
+    from mujoco import mjx
 
 __all__ = [
     "EnvState",

@@ -109,6 +109,33 @@ def test_a_warp_that_is_installed_but_fails_is_still_reported(tmp_path):
     assert "Failed to import warp: libcuda.so.1" in out.stdout, out.stdout
 
 
+def test_importing_the_package_changes_nothing_in_the_interpreter():
+    # no import hook, no submodule, no third-party package: `import jaxloco` only defines names
+    code = (
+        "import json, sys\n"
+        "before = ([repr(f) for f in sys.meta_path], list(sys.path_hooks), set(sys.modules))\n"
+        "import jaxloco\n"
+        "after = ([repr(f) for f in sys.meta_path], list(sys.path_hooks), set(sys.modules))\n"
+        "new = sorted(after[2] - before[2])\n"
+        "print(json.dumps([after[0] == before[0], after[1] == before[1], new]))\n"
+    )
+    out = _run(code)
+    assert out.returncode == 0, out.stderr
+    same_finders, same_hooks, new_modules = json.loads(out.stdout.splitlines()[-1])
+    assert same_finders and same_hooks
+    assert new_modules == ["jaxloco"], new_modules
+
+
+def test_importing_the_environment_leaves_no_import_hook_of_its_own():
+    # (absl, which jax's neighbours import, adds one finder of its own; jaxloco adds none)
+    code = ("import json, sys\nbefore = list(sys.meta_path)\nimport jaxloco.env\n"
+            "print(json.dumps([type(f).__module__ for f in sys.meta_path if f not in before]))\n")
+    out = _run(code)
+    assert out.returncode == 0, out.stderr
+    added = json.loads(out.stdout.splitlines()[-1])
+    assert not [m for m in added if m.startswith("jaxloco")], added
+
+
 def test_the_filter_keeps_every_other_line():
     from jaxloco import _quiet_mjx
 

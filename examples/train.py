@@ -1,4 +1,4 @@
-"""Train a locomotion policy: a thin command line over ``jaxloco.training``.
+"""Train a locomotion policy: the ``jaxloco-train`` console script, from a checkout.
 
     python examples/train.py                                  # the "cpu" preset, a few minutes
     python examples/train.py --preset flat --run-dir runs/flat
@@ -8,105 +8,19 @@
     python examples/train.py --run-dir runs/flat --resume --iterations 2000   # continue a run
     python examples/train.py --run-dir runs/flat --resume 1500   # continue from checkpoint 1500
 
-Config fields are flags by their dotted names, typed and checked by tyro (``--help`` lists them
-all for the chosen ``--preset``); ``--set dotted.name=value`` (repeatable, applied last) is the
-same with Python literals, and also sets a whole section: ``env.terrain=TEST``,
-``env.noise=None``, ``env.noise=NoiseConfig``. A bad value is one line and exit status 2.
+The command line is ``jaxloco/scripts/train.py`` (``--help`` lists every flag): a preset
+(``jaxloco.config.PRESETS``) or the resumed run's ``config.json``, its fields set by flags
+(``jaxloco.cli``), then ``jaxloco.training.train``. In code::
 
-A run directory gets ``config.json``, ``metrics.jsonl``, ``tb/`` (TensorBoard), ``checkpoints/``
-(orbax) and ``learning_curve.png``. ``--resume [STEP]`` reads the run's ``config.json`` (the preset
-is ignored; flags and ``--set`` still override it, e.g. more iterations or a new learning rate)
-and continues from its newest intact checkpoint, or from checkpoint STEP. Multi-host: start the
-same command on every host with ``--distributed`` (and, outside a cluster JAX detects by itself,
-``--coordinator host:port --num-processes N --process-id I``).
+    from jaxloco import cli, config, training
+
+    cfg = cli.apply_overrides(config.PRESETS["cpu"], ["iterations=50"])
+    result = training.train(cfg, "runs/cpu")
 """
 
-from __future__ import annotations
-
-import argparse
 import sys
-import time
-from pathlib import Path
 
-from jaxloco import checkpoint, cli, training
-from jaxloco import config as config_lib
-
-# Short flags kept from before tyro: each is the config field it names.
-SHORTHANDS = {"encoder": "network.encoder", "stability": "env.stability",
-              "command_mode": "env.commands.mode"}
-
-
-def run_parser() -> argparse.ArgumentParser:
-    """The options of the run itself; everything else is a config field (tyro)."""
-    p = argparse.ArgumentParser(description=__doc__, add_help=False,
-                                formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("-h", "--help", action="store_true", help="this help, then the config fields")
-    p.add_argument("--preset", default="cpu", choices=sorted(config_lib.PRESETS))
-    p.add_argument("--run-dir", type=Path, help="output directory (default runs/<preset>-<time>)")
-    p.add_argument("--resume", nargs="?", const=-1, type=int, metavar="STEP",
-                   help="continue the run in --run-dir (from checkpoint STEP if given)")
-    p.add_argument("--encoder", help="network.encoder")
-    p.add_argument("--stability", help="env.stability")
-    p.add_argument("--command-mode", help="env.commands.mode")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config field by dotted name, e.g. env.terrain=TEST "
-                        "(repeatable; applied after the flags)")
-    p.add_argument("--no-progress", action="store_true", help="print lines, no progress bar")
-    p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
-                   help="stop (checkpointed, resumable) once this much wall time has passed")
-    p.add_argument("--distributed", action="store_true",
-                   help="multi-host: call jax.distributed.initialize() first")
-    p.add_argument("--coordinator", help="host:port of process 0 (with --distributed)")
-    p.add_argument("--num-processes", type=int)
-    p.add_argument("--process-id", type=int)
-    return p
-
-
-def parse_args(argv=None) -> tuple[argparse.Namespace, list[str]]:
-    """The run options and the remaining (config field) arguments."""
-    return run_parser().parse_known_args(argv)
-
-
-def build_config(args: argparse.Namespace, fields: list[str]) -> config_lib.TrainConfig:
-    """The preset (or the resumed run's config.json), then the field flags, then ``--set``."""
-    if args.resume is not None:
-        if args.run_dir is None:
-            raise config_lib.ConfigError("--resume needs --run-dir")
-        config = config_lib.load_config(args.run_dir)
-    else:
-        config = config_lib.PRESETS[args.preset]
-    short = [f"--{field}={getattr(args, name)}" for name, field in SHORTHANDS.items()
-             if getattr(args, name) is not None]
-    config = cli.parse_cli(fields + short, config, prog="train.py")
-    return cli.apply_overrides(config, args.overrides)
-
-
-def main(argv=None) -> int:
-    args, fields = parse_args(argv)
-    if args.help:
-        run_parser().print_help()
-        print("\nconfig fields (defaults of --preset):")
-        cli.parse_cli(["--help"], config_lib.PRESETS[args.preset], prog="train.py")
-        return 0
-    if args.resume is not None and args.resume < -1:
-        print(f"error: --resume STEP must be >= 0; got {args.resume}", file=sys.stderr)
-        return 2
-    run_dir = args.run_dir or Path("runs") / f"{args.preset}-{time.strftime('%Y%m%d-%H%M%S')}"
-    dist = {k: v for k, v in (("coordinator_address", args.coordinator),
-                              ("num_processes", args.num_processes),
-                              ("process_id", args.process_id)) if v is not None}
-    try:
-        config = build_config(args, fields)
-        result = training.train(
-            config, run_dir, resume=args.resume is not None,
-            resume_from=args.resume if args.resume is not None and args.resume >= 0 else None,
-            progress=not args.no_progress, time_limit_s=args.time_limit,
-            distributed=args.distributed, distributed_args=dist)
-    except (config_lib.ConfigError, checkpoint.CheckpointError, MemoryError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    return 1 if result.stopped and result.stopped.startswith("NaN") else 0
-
+from jaxloco.scripts.train import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -53,7 +53,7 @@ DISTRIBUTION = {
 
 # Files whose imports need the ``deploy`` extra (ONNX export and playback) beyond ``train``
 # (paths relative to the repository; a directory covers everything under it).
-DEPLOY_FILES = ("jaxloco/export.py", "jaxloco/play", "jaxloco/scripts/play.py",
+DEPLOY_FILES = ("jaxloco/export.py", "jaxloco/play",
                 "tests/test_deploy.py")
 
 

@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import dataclasses
 import gc
+import importlib
 import importlib.util
 import json
 import os
 import shutil
 import subprocess
 import sys
+import tomllib
 import types
 from pathlib import Path
 
@@ -27,6 +29,8 @@ from test_training import ToyEnv, toy_config
 
 from jaxloco import checkpoint, cli, training
 from jaxloco import config as config_lib
+from jaxloco.scripts import evaluate as evaluate_script
+from jaxloco.scripts import train as train_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -39,8 +43,17 @@ def _example(name: str):
     return module
 
 
-TRAIN = _example("train")
-EVALUATE = _example("evaluate")
+TRAIN = train_script  # what jaxloco-train and examples/train.py run
+EVALUATE = evaluate_script
+
+
+@pytest.mark.parametrize("name", ["train", "evaluate", "play"])
+def test_each_example_runs_its_console_script(name):
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    module, function = scripts[f"jaxloco-{name}"].split(":")
+    main = getattr(importlib.import_module(module), function)
+    assert callable(main)
+    assert _example(name).main is main
 
 
 def _one_error_line(capsys) -> str:

@@ -23,23 +23,21 @@ from pathlib import Path
 
 import jax.numpy as jnp
 
-from jaxloco import checkpoint, learner
-from jaxloco import config as config_lib
+from jaxloco import checkpoint
 from jaxloco.env import NUM_PRIVILEGED
 from jaxloco.observation import PROPRIO_DIM, SCAN_SHAPE, Observation
 
 
 def export(run_dir: Path, out_dir: Path, step: int | None = None) -> int:
     """Write the policy of ``run_dir`` (newest checkpoint unless ``step``) into ``out_dir``."""
-    config = config_lib.load_config(run_dir)
-    ppo = learner.make_stage_ppo(config)
     obs = Observation(
         proprio=jnp.zeros(PROPRIO_DIM),
         scan_xyz=jnp.zeros((*SCAN_SHAPE, 3)),
         footmap=jnp.zeros((*SCAN_SHAPE, 4)),
         privileged=jnp.zeros(NUM_PRIVILEGED),
     )
-    state, got = checkpoint.restore_train_state(run_dir, ppo, obs, step)
+    policy = checkpoint.load_policy(run_dir, step, obs_example=obs)  # the one loader
+    state, got = policy.params, policy.step
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("config.json", "metrics.jsonl", "learning_curve.png"):
         if (run_dir / name).exists():

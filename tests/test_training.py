@@ -29,7 +29,7 @@ from jaxloco import config as config_lib
 from jaxloco.networks import NetworkConfig
 from jaxloco.observation import Observation
 from jaxloco.ppo import PPOConfig
-from jaxloco.training import _iteration, _records
+from jaxloco.training import _iteration, _memory, _records
 
 # --------------------------------------------------------------------------------------------
 # A tiny environment with LocomotionEnv's interface
@@ -271,7 +271,7 @@ def test_an_iteration_larger_than_the_device_fails_before_it_runs_naming_the_rem
     cfg = toy_config(iterations=2, checkpoint_every=1)
     cpu = jax.local_devices()[0]
     assert training.device_memory_bytes(cpu) > 2**30
-    monkeypatch.setattr(training, "device_memory_bytes", lambda device: 1)
+    monkeypatch.setattr(_memory, "device_memory_bytes", lambda device: 1)
     with pytest.raises(MemoryError, match=r"temporary buffers.*ppo\.grad_chunks=.*num_envs"):
         training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
     assert not (tmp_path / "run" / "metrics.jsonl").exists() or \
@@ -282,12 +282,12 @@ def test_an_iteration_larger_than_the_device_fails_before_it_runs_naming_the_rem
 def test_check_memory_suggests_enough_slices(need_gb, limit_gb, chunks, monkeypatch):
     analysis = type("A", (), {"temp_size_in_bytes": int(need_gb * 1e9)})()
     device = jax.local_devices()[0]
-    monkeypatch.setattr(training, "device_memory_bytes", lambda d: int(limit_gb * 1e9))
+    monkeypatch.setattr(_memory, "device_memory_bytes", lambda d: int(limit_gb * 1e9))
     with pytest.raises(MemoryError, match=f"{need_gb:.1f} GB.*{limit_gb:.1f} GB.*"
                                           f"grad_chunks={chunks},"):
         training.check_memory(analysis, device)
     training.check_memory(None, device)  # a backend without an analysis is not checked
-    monkeypatch.setattr(training, "device_memory_bytes", lambda d: int(need_gb * 1e9))
+    monkeypatch.setattr(_memory, "device_memory_bytes", lambda d: int(need_gb * 1e9))
     training.check_memory(analysis, device)  # exactly fits
 
 

@@ -94,7 +94,11 @@ def test_networks_still_exports_the_gaussian_helpers():
 
 @pytest.mark.parametrize("module", ["jaxloco.env", "jaxloco.training"])
 def test_importing_the_environment_prints_nothing(module):
-    out = _run(f"import {module}")
+    # and leaves no import hook of jaxloco's behind (absl, which jax's neighbours import, adds
+    # one finder of its own)
+    out = _run(f"import sys\nbefore = list(sys.meta_path)\nimport {module}\n"
+               "added = [type(f).__module__ for f in sys.meta_path if f not in before]\n"
+               "assert not [m for m in added if m.startswith('jaxloco')], added\n")
     assert out.returncode == 0, out.stderr
     assert out.stdout == "" and out.stderr == "", (out.stdout, out.stderr)
 
@@ -124,16 +128,6 @@ def test_importing_the_package_changes_nothing_in_the_interpreter():
     same_finders, same_hooks, new_modules = json.loads(out.stdout.splitlines()[-1])
     assert same_finders and same_hooks
     assert new_modules == ["jaxloco"], new_modules
-
-
-def test_importing_the_environment_leaves_no_import_hook_of_its_own():
-    # (absl, which jax's neighbours import, adds one finder of its own; jaxloco adds none)
-    code = ("import json, sys\nbefore = list(sys.meta_path)\nimport jaxloco.env\n"
-            "print(json.dumps([type(f).__module__ for f in sys.meta_path if f not in before]))\n")
-    out = _run(code)
-    assert out.returncode == 0, out.stderr
-    added = json.loads(out.stdout.splitlines()[-1])
-    assert not [m for m in added if m.startswith("jaxloco")], added
 
 
 def test_the_filter_keeps_every_other_line():

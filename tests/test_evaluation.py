@@ -18,6 +18,7 @@ from jaxloco import evaluation as ev
 from jaxloco.env import EnvConfig
 from jaxloco.evaluation import _policies, _protocol
 from jaxloco.observation import PROPRIO_SLICES
+from jaxloco.randomization import NO_RANDOMIZATION
 
 SMALL = ev.EvalConfig(terrains=("smooth",), levels=(0,), num_robots=4, duration_s=2.0,
                       sweep_terrain=None, batch_size=8)
@@ -137,7 +138,7 @@ def test_tasks_share_the_sweep_groups_of_the_terrain_protocol():
 def test_eval_env_is_the_nominal_robot_with_only_the_chosen_action_delay():
     base = EnvConfig()
     plain = ev.eval_env_config(base, SMALL)
-    assert plain.randomization == ev.NO_RANDOMIZATION and plain.spawn_yaw_range == 0.0
+    assert plain.randomization == NO_RANDOMIZATION and plain.spawn_yaw_range == 0.0
     delayed = ev.eval_env_config(base, ev.EvalConfig(terrains=("smooth",), action_delay_s=0.02))
     assert delayed.randomization.action_delay_s == (0.02, 0.02)
     assert delayed.randomization.friction is None and delayed.randomization.push_force_n is None

@@ -1,0 +1,181 @@
+#!/usr/bin/env bash
+# The one runner for GPU work: bash bench/gpu.sh TASK [TASK ...] (bench/README.md).
+#
+#   check       (on this machine, before a device command) the size of what travels: the
+#               tracked tree, untracked files git does not ignore and the carried folders named
+#               as arguments (default .whl), against the device's 64 MiB; fails when over
+#   profile     whole PPO updates of the paper's encoder per variant (bench/profile_update.py),
+#               $OUT/updates.json; a later `train` in the same command trains with the fastest
+#               variant that keeps float32 arithmetic (bench/pick_variant.py)
+#   train       the paper's run resumed from its committed state (policies/paper-footmap-attention,
+#               or $FROM) until the time left less the export margin, exported to $OUT/<run>.tgz;
+#               ENCODER=mlp trains the MLP baseline (policies/paper-mlp) up to the paper's
+#               method's iterations (the same env steps); no state: a new run of the preset;
+#               $ITERATIONS caps the run's iterations (counted from its start)
+#   evaluate    the paper's full protocol in parts (bench/protocol.py) for the committed state of
+#               $EVAL_RUNS (default policies/paper-footmap-attention), going on from the parts
+#               committed under docs/results/protocol/; new part CSVs in $OUT/protocol.tgz
+#   throughput  ours (footmap_attention, attention, mlp on the paper preset) and the peer
+#               (bench/peer_ppo.py, MuJoCo Playground's brax PPO) one after the other, records
+#               with the ratio appended to bench/results/train_throughput.json, copied to $OUT
+#               (carry .whl-peer as well as .whl)
+#
+# Time: the command's limit is $LIMIT_S (default 590 s, for a 600 s timeout); each task but the
+# last gets its own budget ($PROFILE_S 90, $TRAIN_S 300, $EVALUATE_S 300, $THROUGHPUT_S 330),
+# the last one all that is left. Everything a task prints goes to $OUT/log too.
+set -o pipefail
+cd "$(dirname "$0")/.." || exit 1
+LIMIT_S=${LIMIT_S:-590}
+LIMIT_BYTES=67108864  # the device's 64 MiB for the tree plus carried folders
+EXPORT_MARGIN_S=${EXPORT_MARGIN_S:-45}
+
+check() {  # check [CARRY...]
+  local carry=("$@") tracked untracked carried=0 total d
+  [ ${#carry[@]} -gt 0 ] || carry=(.whl)
+  tracked=$(git ls-files -z | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1)
+  untracked=$(git ls-files -z --others --exclude-standard | xargs -0 -r du -cb | tail -1 | cut -f1)
+  for d in "${carry[@]}"; do
+    [ -e "$d" ] || { echo "check: carried path $d does not exist"; return 1; }
+    carried=$(( carried + $(du -sb "$d" | cut -f1) ))
+  done
+  total=$(( tracked + ${untracked:-0} + carried ))
+  printf 'travels: tracked %s + untracked %s + carried (%s) %s = %s bytes of %s\n' \
+    "$tracked" "${untracked:-0}" "${carry[*]}" "$carried" "$total" "$LIMIT_BYTES"
+  [ "$total" -le "$LIMIT_BYTES" ] || { echo "check: over the limit by $(( total - LIMIT_BYTES )) bytes"; return 1; }
+}
+
+setup() {  # install the carried wheels (where MuJoCo is missing), record the card
+  local wheels
+  export PYTHONUNBUFFERED=1 OUT=${OUT:-/tmp/out}
+  mkdir -p "$OUT"
+  if ! python3 -c "import mujoco, mujoco.mjx, tyro, tensorboardX" 2>/dev/null; then
+    wheels=$(ls .whl*/*.whl 2>/dev/null | awk -F/ '!seen[$NF]++')
+    [ -n "$wheels" ] || { echo "gpu.sh: no wheels under .whl*/ (bash bench/make_wheels.sh; carry .whl)"; exit 1; }
+    # shellcheck disable=SC2086
+    python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
+      --target /tmp/site $wheels || exit 1
+    export PYTHONPATH=/tmp/site:$PWD
+  else
+    export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}
+  fi
+  if command -v nvidia-smi >/dev/null; then
+    nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
+  else
+    python3 -c "import jax; print(jax.devices()[0].device_kind)" 2>/dev/null | tee "$OUT/gpu.txt"
+  fi
+  # JAX's persistent compilation cache (git-ignored: it stays on a warm machine between commands,
+  # so a second command there skips most of the compile; a fresh machine starts without it)
+  export JAX_COMPILATION_CACHE_DIR=$PWD/.jax-cache
+  mkdir -p "$JAX_COMPILATION_CACHE_DIR"
+  echo "compilation cache: $(ls "$JAX_COMPILATION_CACHE_DIR" | wc -l) entries" | tee -a "$OUT/log"
+}
+
+iterations_done() {  # iterations_done RUN_DIR: the last logged iteration + 1 (0: no metrics)
+  python3 - "$1" <<'PY'
+import json, sys
+try:
+    print(json.loads(open(sys.argv[1] + "/metrics.jsonl").read().splitlines()[-1])["iteration"] + 1)
+except (OSError, IndexError, ValueError, KeyError):
+    print(0)
+PY
+}
+
+task_profile() {  # task_profile BUDGET_S
+  timeout "$1" python3 bench/profile_update.py --skip-components --repeats 3 \
+    --variants ${VARIANTS:-folded_f32 folded_tf32 banded_tf32 banded_f32} \
+    --time-budget $(( $1 - 30 )) --out "$OUT/updates.json" 2>&1 | tee -a "$OUT/log"
+}
+
+task_train() {  # task_train BUDGET_S
+  local budget=$1 name from run args=() sets=() rc start=$SECONDS cap=
+  if [ "${ENCODER:-footmap_attention}" = mlp ]; then
+    name=paper-mlp; from=${FROM:-policies/paper-mlp}
+    cap=$(iterations_done policies/paper-footmap-attention)
+    [ "$cap" -gt 0 ] && args+=(--iterations "$cap")
+  else
+    name=paper-footmap-attention; from=${FROM:-policies/paper-footmap-attention}
+  fi
+  [ -n "${ITERATIONS:-}" ] && cap=$ITERATIONS && args=(--iterations "$cap")
+  run=runs/$name
+  mkdir -p runs
+  # a warm machine may hold a newer state of the same run from an earlier command: keep it
+  if [ -d "$run" ] && [ "$(iterations_done "$run")" -gt "$(iterations_done "$from")" ]; then
+    echo "train: $run (iteration $(iterations_done "$run")) is newer than $from; resuming it" | tee -a "$OUT/log"
+  elif [ -d "$from/checkpoints" ]; then
+    rm -rf "$run" && cp -r "$from" "$run"
+  else
+    rm -rf "$run"
+    args+=(--preset paper); [ "${ENCODER:-}" = mlp ] && args+=(--encoder mlp)
+    [ -n "$cap" ] || args+=(--iterations 100000)
+  fi
+  [ -d "$run/checkpoints" ] && args+=(--resume)
+  if [ -s "$OUT/updates.json" ]; then
+    for s in $(python3 bench/pick_variant.py "$OUT/updates.json" 2> >(tee -a "$OUT/log" >&2)); do
+      sets+=(--set "$s")
+    done
+  fi
+  train_once() {
+    local limit=$(( budget - (SECONDS - start) - EXPORT_MARGIN_S ))
+    [ "$limit" -gt 60 ] || { echo "train: only ${limit} s left; not started" | tee -a "$OUT/log"; return 1; }
+    timeout $(( limit + 30 )) python3 examples/train.py "${args[@]}" --run-dir "$run" \
+      --set checkpoint_every=50 --set log_every=10 "$@" --no-progress --time-limit "$limit" \
+      2>&1 | tee -a "$OUT/log"
+  }
+  train_once "${sets[@]}"; rc=$?
+  if [ "$rc" -eq 2 ] && [ ${#sets[@]} -gt 0 ]; then
+    echo "train: the run refused the profile's settings (${sets[*]}); training without them" | tee -a "$OUT/log"
+    train_once; rc=$?
+  fi
+  python3 examples/export_policy.py "$run" "runs/export/$name" 2>&1 | tee -a "$OUT/log" &&
+    tar czf "$OUT/$name.tgz" -C runs/export "$name" && cp "$run/metrics.jsonl" "$OUT/$name-metrics.jsonl"
+  return "$rc"
+}
+
+task_evaluate() {  # task_evaluate BUDGET_S
+  local budget=$1 start=$SECONDS spec left
+  for spec in ${EVAL_RUNS:-policies/paper-footmap-attention}; do
+    left=$(( budget - (SECONDS - start) - 20 ))
+    [ "$left" -gt 60 ] || break
+    timeout "$left" python3 bench/protocol.py run "$spec" --time-limit $(( left - 10 )) \
+      ${EVAL_N:+--num-robots $EVAL_N} 2>&1 | tee -a "$OUT/log"
+  done
+  find docs/results/protocol -name '*.csv' -newer "$OUT/gpu.txt" -print0 |
+    tar czf "$OUT/protocol.tgz" --null -T -
+}
+
+task_throughput() {  # task_throughput BUDGET_S
+  local budget=$1 start=$SECONDS each=${OURS_S:-70} enc runs=() left
+  for enc in footmap_attention attention mlp; do
+    timeout $(( each + 30 )) python3 examples/train.py --preset paper --encoder "$enc" \
+      --run-dir "runs/tp_$enc" --iterations 100000 --set log_every=10 --no-progress \
+      --time-limit "$each" 2>&1 | tee "$OUT/tp_$enc.log" | tee -a "$OUT/log"
+    runs+=(--run "paper:$enc:4096:$OUT/tp_$enc.log")
+  done
+  left=$(( budget - (SECONDS - start) - 10 ))
+  [ "$left" -gt 60 ] && timeout "$left" python3 bench/peer_ppo.py \
+    Go1JoystickRoughTerrain 8192 655360 2>&1 | tee "$OUT/peer.log" | tee -a "$OUT/log"
+  python3 bench/throughput_record.py --card "$(cut -d, -f1 "$OUT/gpu.txt")" --peer "$OUT/peer.log" \
+    "${runs[@]}" 2>&1 | tee -a "$OUT/log"
+  cp bench/results/train_throughput.json "$OUT/"
+  rm -f "$OUT"/tp_*.log "$OUT/peer.log"  # all in $OUT/log; at most 8 files come back
+}
+
+[ $# -gt 0 ] || { sed -n '2,24p' "$0"; exit 2; }
+if [ "$1" = check ]; then shift; check "$@"; exit; fi
+for t in "$@"; do
+  case $t in profile|train|evaluate|throughput) ;; *) echo "gpu.sh: unknown task '$t'"; exit 2;; esac
+done
+setup
+status=0
+while [ $# -gt 0 ]; do
+  t=$1; shift
+  if [ $# -eq 0 ]; then
+    budget=$(( LIMIT_S - SECONDS ))
+  else
+    var=${t^^}_S; defaults=(profile=90 train=300 evaluate=300 throughput=330)
+    budget=${!var:-$(printf '%s\n' "${defaults[@]}" | sed -n "s/^$t=//p")}
+  fi
+  echo "== $t: ${budget} s ($(( LIMIT_S - SECONDS )) s left)" | tee -a "$OUT/log"
+  "task_$t" "$budget" || status=$?
+done
+exit "$status"

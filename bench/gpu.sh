@@ -147,7 +147,7 @@ task_throughput() {  # task_throughput BUDGET_S
   local budget=$1 start=$SECONDS each=${OURS_S:-70} enc runs=() left
   for enc in footmap_attention attention mlp; do
     timeout $(( each + 30 )) python3 examples/train.py --preset paper --encoder "$enc" \
-      --run-dir "runs/tp_$enc" --iterations 100000 --set log_every=10 --no-progress \
+      --run-dir runs/tp_"$enc" --iterations 100000 --set log_every=10 --no-progress \
       --time-limit "$each" 2>&1 | tee "$OUT/tp_$enc.log" | tee -a "$OUT/log"
     runs+=(--run "paper:$enc:4096:$OUT/tp_$enc.log")
   done

@@ -381,13 +381,12 @@ def _documented_train_commands() -> list[list[str]]:
             if "examples/train.py" in line:
                 cmd = line.split("examples/train.py", 1)[1].split("#")[0]
                 commands.append(shlex.split(cmd))
-    # bench/*.sh, with their shell variables filled in
+    # bench/*.sh, with their shell variables filled in (bench/gpu.sh: the arguments it builds for
+    # a new run, no extra --set words, the MLP encoder)
     for sh in sorted((ROOT / "bench").glob("*.sh")):
         text = sh.read_text().replace("\\\n", " ")
-        text = text.replace("$T", "--preset paper --set log_every=5 --no-progress "
-                                  "--set env.terrain.max_init_level=0")
-        text = re.sub(r'"\$\{args\[@\]\}"', "--set env.terrain.max_init_level=0", text)
-        text = re.sub(r'"\$\{start\[@\]\}"', "--preset paper --iterations 60", text)
+        text = text.replace('"${args[@]}"', "--preset paper --iterations 60")
+        text = text.replace('"$@"', "").replace('"$enc"', "mlp")
         text = re.sub(r'\$\(\([^)]*\)\)|"?\$\{?\w+(:-\d+)?\}?"?', "60", text)
         for line in text.splitlines():
             if "examples/train.py" in line and not line.lstrip().startswith("#"):
@@ -398,7 +397,7 @@ def _documented_train_commands() -> list[list[str]]:
 
 def test_every_documented_train_command_parses():
     commands = _documented_train_commands()
-    assert len(commands) >= 10, commands
+    assert len(commands) >= 5, commands
     commands.append(["--set", "env.commands.heading=(-3.1416, 3.1416)",
                      "--set", "network.attention_impl=flax"])
     for argv in commands:

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SKIP_DIRS = {".git", ".venv", "runs", "results", "exported", "build", "dist", "node_modules"}
+SKIP_TOP = {"runs", "results", "exported", "build", "dist"}  # what the scripts write, at the top
 LINK = re.compile(r"!?\[(?:[^\]\[]|\[[^\]]*\])*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
 FENCE = re.compile(r"^(```|~~~).*?^\1[^\n]*$", re.M | re.S)
 INLINE_CODE = re.compile(r"`(?:[^`\n]|\n(?!\s*\n))+`")  # may wrap, within one paragraph
@@ -33,7 +33,10 @@ def _tracked(pattern: str) -> list[Path]:
     out = []
     for p in sorted(ROOT.rglob(pattern)):
         parts = p.relative_to(ROOT).parts[:-1]
-        if not any(d in SKIP_DIRS or d.startswith(".") or d.endswith(".egg-info") for d in parts):
+        if parts and parts[0] in SKIP_TOP:
+            continue
+        if not any(d.startswith(".") or d.endswith(".egg-info") or d == "node_modules"
+                   for d in parts):
             out.append(p)
     return out
 
@@ -94,7 +97,8 @@ def link_problems(path: Path) -> list[str]:
 
 def test_the_documents_are_found():
     names = {p.relative_to(ROOT).as_posix() for p in MARKDOWN + NOTEBOOKS}
-    assert {"README.md", "RESULTS.md", "BENCHMARKS.md", "docs/reproduce.md"} <= names
+    assert {"README.md", "RESULTS.md", "BENCHMARKS.md", "docs/reproduce.md",
+            "bench/results/physics.md", "policies/README.md"} <= names
     assert len(NOTEBOOKS) >= 5
 
 

@@ -31,7 +31,8 @@ import sys
 import time
 from pathlib import Path
 
-from jaxloco import checkpoint, training
+from jaxloco import checkpoint
+from jaxloco import config as config_lib
 from jaxloco import evaluation as ev
 from jaxloco import terrain as terrain_lib
 
@@ -74,7 +75,7 @@ def run(args) -> int:
     todo = [p for p in (args.parts or table) if not (out / f"{p}.csv").exists()]
     print(f"{method} at checkpoint {step}: {len(table) - len(todo)} of {len(table)} parts done, "
           f"{len(todo)} to run into {out}", flush=True)
-    base = training.load_config(run_dir).env
+    base = config_lib.load_config(run_dir).env
     t0, longest = time.perf_counter(), 0.0
     for part in todo:
         left = None if args.time_limit is None else args.time_limit - (time.perf_counter() - t0)
@@ -136,7 +137,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     try:
         return run(args) if args.command == "run" else report(args)
-    except (training.ConfigError, checkpoint.CheckpointError, ValueError) as e:
+    except (config_lib.ConfigError, checkpoint.CheckpointError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 

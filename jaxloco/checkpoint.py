@@ -672,7 +672,10 @@ def load_policy(
     MuJoCo) and ``examples/export_policy.py`` all read policies through it. The PPO comes from
     the run's ``config.json`` (``jaxloco.learner.make_stage_ppo``), the parameter shapes from the
     observation spec the checkpoint records; a damaged newest checkpoint is skipped (one
-    ``on_skip`` report) for the newest intact one, unless ``step`` is given.
+    ``on_skip`` report) for the newest intact one, unless ``step`` is given. A run that another
+    process is training at that moment (:func:`jaxloco.rundir.holder`) is read all the same, from
+    its newest complete checkpoint (orbax writes a checkpoint under a temporary name and renames
+    it once whole), and one line on stderr says which.
 
     Args:
       run_dir: a ``jaxloco.training.train`` run directory or a :func:`save_policy` one (both
@@ -693,8 +696,14 @@ def load_policy(
     """
     from jaxloco.config import load_config
     from jaxloco.learner import make_stage_ppo
+    from jaxloco.rundir import holder
 
     config = load_config(run_dir)
     ppo = make_stage_ppo(config)
     state, got = restore_train_state(run_dir, ppo, obs_example, step, on_skip=on_skip)
+    who = holder(run_dir)
+    if who is not None:  # a run being trained: what was read may be superseded in minutes
+        print(f"{run_dir} is being trained now by {who.describe()}; read its "
+              f"{'newest complete ' if step is None else ''}checkpoint {got}",
+              file=sys.stderr, flush=True)
     return LoadedPolicy(ppo.mode, state, config, got, Path(run_dir))

@@ -27,7 +27,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     "configs": ("config",),
     "learning": ("networks", "ppo", "learner"),
     "environment": ("robots", "robot", "env"),
-    "running": ("cli", "checkpoint", "training"),
+    "running": ("cli", "rundir", "checkpoint", "training"),
     "evaluation": ("evaluation",),
     "deploy": ("export", "play"),
     "scripts": ("scripts",),

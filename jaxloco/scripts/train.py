@@ -29,7 +29,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxloco import checkpoint, cli, training
+from jaxloco import checkpoint, cli, rundir, training
 from jaxloco import config as config_lib
 
 __all__ = ["main"]
@@ -92,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
 
     Returns:
       The exit status: 0 done, 1 stopped by the NaN guard, 2 a bad argument, config or
-      checkpoint (one line on stderr).
+      checkpoint, a run directory another process trains, or a full disk (one line on
+      stderr).
     """
     args, fields = parse_args(argv)
     if args.help:
@@ -114,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
             resume_from=args.resume if args.resume is not None and args.resume >= 0 else None,
             progress=not args.no_progress, time_limit_s=args.time_limit,
             distributed=args.distributed, distributed_args=dist)
-    except (config_lib.ConfigError, checkpoint.CheckpointError, MemoryError) as e:
+    except (config_lib.ConfigError, checkpoint.CheckpointError, MemoryError,
+            rundir.DiskFullError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 1 if result.stopped and result.stopped.startswith("NaN") else 0

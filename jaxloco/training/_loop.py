@@ -14,7 +14,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import shutil
+import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -26,7 +28,7 @@ from jax.sharding import Mesh
 
 from jaxloco import checkpoint as ckpt
 from jaxloco import config as config_lib
-from jaxloco import learner
+from jaxloco import learner, rundir
 from jaxloco import normalization as norm
 from jaxloco._static import as_argument
 from jaxloco.ppo import PPO
@@ -140,12 +142,38 @@ def train(
         and ``resume`` is off, or a change on resume cannot apply (one-line messages).
       CheckpointError: ``resume_from`` is absent or damaged, no checkpoint is intact, or the
         checkpoint is of another configuration.
+      jaxloco.rundir.RunBusyError: another live process trains ``run_dir`` (a ``ConfigError``;
+        the run holds ``run_dir/.lock`` for its lifetime, :mod:`jaxloco.rundir`).
+      jaxloco.rundir.DiskFullError: a checkpoint, ``metrics.jsonl``, TensorBoard or
+        ``config.json`` write failed for want of space: one line naming what failed, the newest
+        good checkpoint and the resume command (a partial checkpoint is removed).
     """
     wall0 = time.perf_counter()
     if distributed:
         jax.distributed.initialize(**(distributed_args or {}))
     run_dir = Path(run_dir)
     resume = resume or resume_from is not None
+    _check_run_dir(run_dir)
+    held = (rundir.hold(run_dir, "training") if jax.process_index() == 0
+            else contextlib.nullcontext())
+    with held:
+        try:
+            return _train_held(config, run_dir, resume, resume_from, progress, env, mesh,
+                               time_limit_s, wall0)
+        except rundir.DiskFullError:
+            raise
+        except Exception as e:  # a write that failed for want of space, wherever it was
+            if not rundir.is_disk_full(e):
+                raise
+            steps = ckpt.checkpoint_steps(run_dir)
+            raise rundir.disk_full_error("a write", run_dir, steps[-1] if steps else None) \
+                from None
+
+
+def _train_held(config: TrainConfig, run_dir: Path, resume: bool, resume_from: int | None,
+                progress: bool, env, mesh: Mesh | None, time_limit_s: float | None,
+                wall0: float) -> TrainResult:
+    """:func:`train`'s steps, with the run directory held."""
     run, steps, saved_config = _prepare(config, run_dir, resume, resume_from, env, mesh)
     if resume and steps:
         carry, start = _resume(run, steps, saved_config, resume_from)
@@ -153,18 +181,27 @@ def train(
         carry, start = _fresh_carry(run), 0
     if run.lead:  # written only now that the resume is known to work
         run_dir.mkdir(parents=True, exist_ok=True)
-        config_lib.save_config(config, run_dir / "config.json")
+        try:
+            config_lib.save_config(config, run_dir / "config.json")
+        except OSError as e:
+            if rundir.is_disk_full(e):
+                raise rundir.disk_full_error("writing config.json", run_dir,
+                                             steps[-1] if steps else None) from None
+            raise
     checkpoints, compiled = _Checkpoints(run), _Compiled(run)
     if start < config.iterations:  # compile before the progress bar starts its clock
         compiled(_stage_of(config, start), carry)
-    logger = _Logger(run_dir, start, run.lead)
+    logger = _Logger(run_dir, start, run.lead, last_good=lambda: checkpoints.saved)
     bar = _Progress(config, start, progress and run.lead, run.lead)
     try:
         loop = _iterate(run, carry, start, compiled, checkpoints, logger, bar, wall0,
                         time_limit_s)
-    finally:
+    except BaseException:
         bar.close()
-        logger.close()
+        logger.close(quiet=True)  # the first error is the one to report
+        raise
+    bar.close()
+    logger.close()
     return _finish(run, loop, start, compiled.seconds, checkpoints.saved)
 
 
@@ -288,15 +325,44 @@ class _Checkpoints:
         self.saved = self.manager.latest_step()
 
     def save(self, step: int, carry: TrainCarry) -> None:
-        """Checkpoint ``carry`` as ``step`` (with the curriculum), unless ``step`` is on disk."""
+        """Checkpoint ``carry`` as ``step`` (with the curriculum), unless ``step`` is on disk.
+
+        A save that fails for want of space removes its partial folder (so that the space it
+        took is free again) and raises :class:`~jaxloco.rundir.DiskFullError`; the checkpoints
+        before it are untouched.
+        """
         if step == self.saved:
             return
         meta = {"iteration": step, "observation": self.run.obs_spec}
         curriculum = curriculum_of(carry)
         if curriculum is not None:
             meta["curriculum"] = curriculum
-        ckpt.save_carry(self.manager, step, carry, meta)
+        with rundir.quiet_disk_full_logs():
+            try:
+                ckpt.save_carry(self.manager, step, carry, meta)
+            except Exception as e:
+                if not rundir.is_disk_full(e):
+                    raise
+                with contextlib.suppress(Exception):
+                    self.manager.close()
+                _join_writer_threads()  # orbax's, still failing, before the clean-up
+                checkpoints = self.run.run_dir / "checkpoints"
+                for partial in checkpoints.glob(f"{step}.orbax-checkpoint-tmp*"):
+                    shutil.rmtree(partial, ignore_errors=True)
+                raise rundir.disk_full_error(f"saving checkpoint {step}", self.run.run_dir,
+                                             self.saved) from None
         self.saved = step
+
+
+def _join_writer_threads(timeout_s: float = 30.0) -> None:
+    """Wait (at most ``timeout_s``) for orbax's background writer threads of a failed save,
+    which otherwise go on writing into the partial checkpoint and report their own failures
+    when the interpreter exits."""
+    deadline = time.monotonic() + timeout_s
+    for thread in threading.enumerate():
+        if type(thread).__name__ == "_SignalingThread" and thread.is_alive():
+            with contextlib.suppress(Exception):  # orbax's join re-raises the thread's error
+                thread.join(max(0.0, deadline - time.monotonic()))
 
 
 class _Compiled:

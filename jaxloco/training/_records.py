@@ -3,25 +3,55 @@ learning curve, the iteration's metrics on the host, the progress bar or lines, 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import threading
 from pathlib import Path
 
 import jax
 import numpy as np
 
+from jaxloco.rundir import disk_full_error, is_disk_full
+
 __all__: list[str] = []
 
 
 class _Logger:
-    """metrics.jsonl + TensorBoard, written by process 0 only."""
+    """metrics.jsonl + TensorBoard, written by process 0 only.
 
-    def __init__(self, run_dir: Path, start: int, enabled: bool):
+    A write that fails for want of space raises :class:`~jaxloco.rundir.DiskFullError` (from
+    :meth:`write`, or from :meth:`close` for TensorBoard's own writer thread, whose failure is
+    recorded here instead of printed as that thread's traceback).
+    """
+
+    def __init__(self, run_dir: Path, start: int, enabled: bool, last_good=lambda: None):
         self.enabled = enabled
+        self.run_dir = run_dir
         self.path = run_dir / "metrics.jsonl"
+        self.last_good = last_good  # () -> the newest checkpoint on disk, for the messages
         self.tb = None
+        self.tb_failed: BaseException | None = None
         if not enabled:
             return
+        try:
+            self._keep_records_before(start)
+        except OSError as e:
+            self._raise_if_full(e, "rewriting metrics.jsonl")
+            raise
+        from tensorboardX import SummaryWriter
+
+        try:
+            # a deep queue: tensorboardX's writer thread empties it, and one that failed (a full
+            # disk) must not leave add_scalar blocked on a full queue of 10 (its default)
+            self.tb = SummaryWriter(str(run_dir / "tb"), max_queue=1_000_000)
+        except OSError as e:
+            self._raise_if_full(e, "writing TensorBoard events (tb/)")
+            raise
+        self._hook = threading.excepthook
+        threading.excepthook = self._thread_failed
+
+    def _keep_records_before(self, start: int) -> None:
         if self.path.exists():  # drop records of iterations after the checkpoint resumed from
             records, bad = _read_metrics(self.path)
             kept = [r for r in records if r["iteration"] < start]
@@ -32,24 +62,70 @@ class _Logger:
             tmp = self.path.with_name(self.path.name + ".tmp")
             tmp.write_text("".join(json.dumps(r) + "\n" for r in kept))
             tmp.replace(self.path)
-        from tensorboardX import SummaryWriter
 
-        self.tb = SummaryWriter(str(run_dir / "tb"))
+    def _thread_failed(self, args) -> None:
+        """``threading.excepthook`` while the writer is open: TensorBoard's writer thread that
+        ran out of space is recorded (the next :meth:`write` or :meth:`close` raises)."""
+        if type(args.thread).__name__ == "_EventLoggerThread" and is_disk_full(args.exc_value):
+            self.tb_failed = args.exc_value
+            return
+        self._hook(args)
+
+    def _raise_if_full(self, error: BaseException, what: str) -> None:
+        if is_disk_full(error):
+            raise disk_full_error(what, self.run_dir, self.last_good()) from None
 
     def write(self, record: dict) -> None:
         if not self.enabled:
             return
-        with self.path.open("a") as f:
-            f.write(json.dumps(record) + "\n")
+        if self.tb_failed is not None:
+            self._raise_if_full(self.tb_failed, "writing TensorBoard events (tb/)")
+        try:
+            with self.path.open("a") as f:
+                f.write(json.dumps(record) + "\n")
+        except OSError as e:
+            self._raise_if_full(e, "writing metrics.jsonl")
+            raise
         step = record["env_steps"]
         for k, v in record.items():
             if k not in ("iteration", "env_steps") and isinstance(v, float) and math.isfinite(v):
                 self.tb.add_scalar(k, v, step)
 
-    def close(self) -> None:
-        if self.tb is not None:
-            self.tb.flush()
-            self.tb.close()
+    def close(self, quiet: bool = False) -> None:
+        """Flush and close TensorBoard's writer; ``quiet``: while another error is on its way
+        out, swallow this one's (the first error is the one to report)."""
+        if self.tb is None:
+            return
+        tb, self.tb = self.tb, None
+        try:
+            tb.flush()
+            tb.close()
+        except OSError as e:
+            _abandon(tb)
+            if not quiet:
+                self._raise_if_full(e, "writing TensorBoard events (tb/)")
+                raise
+        finally:
+            if threading.excepthook == self._thread_failed:
+                threading.excepthook = self._hook
+        if self.tb_failed is not None and not quiet:
+            self._raise_if_full(self.tb_failed, "writing TensorBoard events (tb/)")
+
+
+def _abandon(tb) -> None:
+    """Mark a SummaryWriter's event files closed after a failed close, so that tensorboardX's
+    exit hook does not try (and fail, with a traceback) again."""
+    for writer in (getattr(tb, "all_writers", None) or {}).values():
+        events = getattr(writer, "event_writer", None)
+        if events is None:
+            continue
+        worker = getattr(events, "_worker", None)
+        if worker is not None:  # its queue is closed at exit: stop it first
+            with contextlib.suppress(Exception):
+                worker.stop()
+        if hasattr(events, "_closed"):
+            events._closed = True
+    tb.file_writer = tb.all_writers = None
 
 
 def _read_metrics(path: Path) -> tuple[list[dict], int]:

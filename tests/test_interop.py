@@ -396,7 +396,7 @@ def test_domain_randomization_reaches_the_wrapper():
     # Playground's randomization wrapper swaps `unwrapped._mjx_model` and calls `unwrapped.step`:
     # `unwrapped` must be the stability wrapper, and the swap must reach the Go1 inside it.
     pg = _playground()
-    from mujoco_playground import wrapper
+    wrapper = pytest.importorskip("mujoco_playground").wrapper
 
     env = pg.load_go1("Go1JoystickFlatTerrain")
     assert env.unwrapped is env

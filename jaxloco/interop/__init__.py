@@ -10,7 +10,8 @@ them with ``pip install -e ".[interop]"``); ``import jaxloco`` and the primitive
 * :mod:`jaxloco.interop.brax`: :class:`~jaxloco.env.LocomotionEnv` behind brax's ``Env``
   interface, so that ``brax.training.agents.ppo.train`` trains on jaxloco's terrain curriculum.
 
-``docs/interop.md`` shows both in use and gives the pins that install together.
+``docs/interop.md`` shows both in use and gives the pins that install together. Import the
+submodule you need (``from jaxloco.interop import brax``): the package import loads neither.
 """
 
-__all__ = ["brax", "playground"]
+__all__: list[str] = []

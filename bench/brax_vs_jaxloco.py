@@ -166,8 +166,9 @@ def main(argv: list[str] | None = None) -> dict:
                 f"{jbrax.OBS_ENCODERS} (--set network.encoder=mlp)")
     iterations = EPOCHS * max(1, math.ceil(args.iterations / EPOCHS))
     env = training.stage_env(LocomotionEnv(cfg.env, terrain_key=cfg.terrain_seed), cfg, 1)
-    device = jax.devices()[0]
-    print(f"device {device.platform} {device.device_kind}, jax {jax.__version__}, commit "
+    d = jax.devices()[0]
+    device = d.platform if d.device_kind == d.platform else f"{d.platform} {d.device_kind}"
+    print(f"device {device}, jax {jax.__version__}, commit "
           f"{_commit()}; preset {args.preset} {' '.join(args.set)}; {cfg.num_envs} robots x "
           f"{cfg.rollout_steps} steps x {iterations} iterations = "
           f"{iterations * cfg.steps_per_iteration} env steps per trainer", flush=True)
@@ -209,7 +210,7 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"\nafter {iterations * cfg.steps_per_iteration} env steps each; evaluation: "
           f"{args.eval_envs} robots x {args.eval_steps} steps, action means, same reset keys")
     result = {
-        "device": f"{device.platform} {device.device_kind}", "jax": jax.__version__,
+        "device": device, "jax": jax.__version__,
         "commit": _commit(), "preset": args.preset, "overrides": args.set,
         "iterations": iterations, "env_steps": iterations * cfg.steps_per_iteration,
         "env_alone": raw, "trainers": rows, "brax_epochs": theirs["epochs"],

@@ -134,8 +134,9 @@ def main(argv: list[str] | None = None) -> dict:
             ppo[name] = getattr(args, name)
     import jax
 
-    device = jax.devices()[0]
-    print(f"{args.env} on {device.platform} {device.device_kind}; preset {args.preset}, "
+    d = jax.devices()[0]
+    device = d.platform if d.device_kind == d.platform else f"{d.platform} {d.device_kind}"
+    print(f"{args.env} on {device}; preset {args.preset}, "
           f"seed {args.seed}, overrides {ppo}", flush=True)
     rows = []
     for arm in args.arms:
@@ -147,11 +148,11 @@ def main(argv: list[str] | None = None) -> dict:
         writer.writeheader()
         writer.writerows(rows)
     title = (f"{args.env}, brax PPO (Playground's settings, preset {args.preset}), seed "
-             f"{args.seed}, {device.platform} {device.device_kind}")
+             f"{args.seed}, {device}")
     if set(args.arms) == {"baseline", "stability"}:
         plot(rows, args.out / "curves.png", title)
     last = {arm: next(r for r in reversed(rows) if r["arm"] == arm) for arm in args.arms}
-    summary = {"env": args.env, "device": f"{device.platform} {device.device_kind}",
+    summary = {"env": args.env, "device": device,
                "preset": args.preset, "ppo_overrides": ppo, "seed": args.seed,
                "weight": args.weight, "randomization": not args.no_randomization,
                "final": last}

@@ -64,6 +64,11 @@ def test_the_interop_extra_declares_what_the_adapters_import():
     declared = {re.match(r"[A-Za-z0-9_.-]+", r).group(0).lower() for r in extra}
     assert {_INTEROP_IMPORTS[n] for n in imported} <= declared
     assert {"playground==0.2.0"} <= set(extra)  # Playground's JAX environments are frozen there
+    # the mujoco pins are repeated for pip's resolver (pyproject's comment): they must be env's
+    env = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"]["env"]
+    mujoco_pins = {r for r in env if r.startswith("mujoco")}
+    assert mujoco_pins and mujoco_pins <= set(extra), (mujoco_pins, extra)
     install = next(ln for ln in (ROOT / "Makefile").read_text().splitlines()
                    if "pip install" in ln and "-e" in ln)
     assert "interop" in re.search(r"\.\[([\w,]+)\]", install).group(1).split(",")

@@ -1,5 +1,5 @@
-"""Import hygiene: the primitives need only jax, PPO needs no flax, and ``jaxloco.env`` imports
-quietly.
+"""Import hygiene: the primitives need only jax, a run's config is read and written with jax and
+numpy alone, PPO needs no flax, and ``jaxloco.env`` imports quietly.
 
 Each check runs in a fresh interpreter, since this process has long since imported everything.
 """
@@ -28,6 +28,8 @@ JAX_ONLY = (
     "distributions",
     "normalization",
     "observation",
+    "rewards",
+    "randomization",
 )
 HEAVY = ("flax", "optax", "mujoco", "orbax", "chex")
 
@@ -57,6 +59,25 @@ def test_the_primitives_load_no_flax_optax_or_mujoco():
     assert not loaded & set(HEAVY), f"jax-only modules loaded {sorted(loaded & set(HEAVY))}"
 
 
+def test_a_runs_config_reads_and_writes_with_jax_and_numpy_alone(tmp_path):
+    # the committed policy's config.json: every section (env, robot, network, ppo) is read back
+    code = (
+        "import json, sys\n"
+        "from jaxloco.config import load_config, save_config\n"
+        "config = load_config('policies/paper-footmap-attention')\n"
+        f"save_config(config, {str(tmp_path / 'config.json')!r})\n"
+        f"assert load_config({str(tmp_path)!r}) == config\n"
+        "print(config.network.encoder, config.env.robot.kp, config.ppo.entropy_coef)\n"
+        "print(json.dumps(sorted({n.split('.')[0] for n in sys.modules})))\n"
+    )
+    out = _run(code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines()[0] == "footmap_attention 40.0 0.005"
+    loaded = set(json.loads(out.stdout.splitlines()[-1]))
+    assert "numpy" in loaded and "jax" in loaded
+    assert not loaded & {*HEAVY, "tyro"}, sorted(loaded & {*HEAVY, "tyro"})
+
+
 def test_ppo_loads_no_flax_or_mujoco():
     loaded = _loaded_after("jaxloco.ppo")
     assert "optax" in loaded  # the probe sees what ppo does need
@@ -73,7 +94,11 @@ def test_networks_still_exports_the_gaussian_helpers():
 
 @pytest.mark.parametrize("module", ["jaxloco.env", "jaxloco.training"])
 def test_importing_the_environment_prints_nothing(module):
-    out = _run(f"import {module}")
+    # and leaves no import hook of jaxloco's behind (absl, which jax's neighbours import, adds
+    # one finder of its own)
+    out = _run(f"import sys\nbefore = list(sys.meta_path)\nimport {module}\n"
+               "added = [type(f).__module__ for f in sys.meta_path if f not in before]\n"
+               "assert not [m for m in added if m.startswith('jaxloco')], added\n")
     assert out.returncode == 0, out.stderr
     assert out.stdout == "" and out.stderr == "", (out.stdout, out.stderr)
 
@@ -86,6 +111,23 @@ def test_a_warp_that_is_installed_but_fails_is_still_reported(tmp_path):
     out = _run(f"import sys; sys.path.insert(0, {str(tmp_path)!r}); import jaxloco.env")
     assert out.returncode == 0, out.stderr
     assert "Failed to import warp: libcuda.so.1" in out.stdout, out.stdout
+
+
+def test_importing_the_package_changes_nothing_in_the_interpreter():
+    # no import hook, no submodule, no third-party package: `import jaxloco` only defines names
+    code = (
+        "import json, sys\n"
+        "before = ([repr(f) for f in sys.meta_path], list(sys.path_hooks), set(sys.modules))\n"
+        "import jaxloco\n"
+        "after = ([repr(f) for f in sys.meta_path], list(sys.path_hooks), set(sys.modules))\n"
+        "new = sorted(after[2] - before[2])\n"
+        "print(json.dumps([after[0] == before[0], after[1] == before[1], new]))\n"
+    )
+    out = _run(code)
+    assert out.returncode == 0, out.stderr
+    same_finders, same_hooks, new_modules = json.loads(out.stdout.splitlines()[-1])
+    assert same_finders and same_hooks
+    assert new_modules == ["jaxloco"], new_modules
 
 
 def test_the_filter_keeps_every_other_line():
@@ -108,9 +150,9 @@ def test_overrides_work_whatever_the_interpreter_last_showed():
     # the first ``apply_overrides`` raise TypeError (a doctest failed when run after another).
     code = (
         "import builtins\n"
-        "from jaxloco import config\n"
+        "from jaxloco import cli, config\n"
         "builtins._ = ('shown', [1, 2])\n"
-        "new = config.apply_overrides(config.PRESETS['cpu'], ['seed=3'])\n"
+        "new = cli.apply_overrides(config.PRESETS['cpu'], ['seed=3'])\n"
         "print(new.seed)\n"
     )
     out = _run(code)

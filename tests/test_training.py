@@ -24,10 +24,12 @@ import numpy as np
 import pytest
 from flax import struct
 
-from jaxloco import checkpoint, training
+from jaxloco import checkpoint, cli, learner, training
+from jaxloco import config as config_lib
 from jaxloco.networks import NetworkConfig
 from jaxloco.observation import Observation
 from jaxloco.ppo import PPOConfig
+from jaxloco.training import _iteration, _memory, _records
 
 # --------------------------------------------------------------------------------------------
 # A tiny environment with LocomotionEnv's interface
@@ -120,7 +122,7 @@ class ToyEnv:
                         truncation.astype(jnp.float32), metrics)
 
 
-def toy_config(**kw) -> training.TrainConfig:
+def toy_config(**kw) -> config_lib.TrainConfig:
     base = dict(
         num_envs=8,
         rollout_steps=8,
@@ -132,7 +134,7 @@ def toy_config(**kw) -> training.TrainConfig:
         checkpoint_every=2,
     )
     base.update(kw)
-    return training.TrainConfig(**base)
+    return config_lib.TrainConfig(**base)
 
 
 # --------------------------------------------------------------------------------------------
@@ -142,7 +144,7 @@ def toy_config(**kw) -> training.TrainConfig:
 
 def test_iteration_metrics_and_no_recompile(caplog):
     env, cfg = ToyEnv(), toy_config()
-    ppo = training.make_stage_ppo(cfg)
+    ppo = learner.make_stage_ppo(cfg)
     carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0))
     iteration = training.make_train_iteration(env, ppo, cfg)
     k1, k2 = jax.random.PRNGKey(1), jax.random.PRNGKey(2)
@@ -172,7 +174,7 @@ def test_episode_return_is_the_sum_of_the_episode_rewards():
     # completes exactly one episode, whose return is the sum of the rollout's 8 rewards.
     env = ToyEnv()
     cfg = toy_config(num_envs=2, rollout_steps=8)
-    ppo = training.make_stage_ppo(cfg)
+    ppo = learner.make_stage_ppo(cfg)
     carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0))
     _, m = training.make_train_iteration(env, ppo, cfg)(carry, jax.random.PRNGKey(1))
     assert float(m["episode/count"]) == 2.0
@@ -202,7 +204,7 @@ def _two_device_main() -> None:
     """Run in a subprocess with 2 host devices; prints the largest parameter difference."""
     assert jax.device_count() == 2, jax.devices()
     env, cfg = ToyEnv(), toy_config(num_envs=8)
-    ppo = training.make_stage_ppo(cfg)
+    ppo = learner.make_stage_ppo(cfg)
     results = []
     for devices in (jax.devices()[:1], jax.devices()):
         mesh = training.make_mesh(devices)
@@ -269,7 +271,7 @@ def test_an_iteration_larger_than_the_device_fails_before_it_runs_naming_the_rem
     cfg = toy_config(iterations=2, checkpoint_every=1)
     cpu = jax.local_devices()[0]
     assert training.device_memory_bytes(cpu) > 2**30
-    monkeypatch.setattr(training, "device_memory_bytes", lambda device: 1)
+    monkeypatch.setattr(_memory, "device_memory_bytes", lambda device: 1)
     with pytest.raises(MemoryError, match=r"temporary buffers.*ppo\.grad_chunks=.*num_envs"):
         training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
     assert not (tmp_path / "run" / "metrics.jsonl").exists() or \
@@ -280,12 +282,12 @@ def test_an_iteration_larger_than_the_device_fails_before_it_runs_naming_the_rem
 def test_check_memory_suggests_enough_slices(need_gb, limit_gb, chunks, monkeypatch):
     analysis = type("A", (), {"temp_size_in_bytes": int(need_gb * 1e9)})()
     device = jax.local_devices()[0]
-    monkeypatch.setattr(training, "device_memory_bytes", lambda d: int(limit_gb * 1e9))
+    monkeypatch.setattr(_memory, "device_memory_bytes", lambda d: int(limit_gb * 1e9))
     with pytest.raises(MemoryError, match=f"{need_gb:.1f} GB.*{limit_gb:.1f} GB.*"
                                           f"grad_chunks={chunks},"):
         training.check_memory(analysis, device)
     training.check_memory(None, device)  # a backend without an analysis is not checked
-    monkeypatch.setattr(training, "device_memory_bytes", lambda d: int(need_gb * 1e9))
+    monkeypatch.setattr(_memory, "device_memory_bytes", lambda d: int(need_gb * 1e9))
     training.check_memory(analysis, device)  # exactly fits
 
 
@@ -296,12 +298,12 @@ def test_nan_guard_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     assert result.stopped is not None and "NaN guard" in result.stopped
     assert result.iterations == 2 and len(result.history) == 2
     assert result.last_checkpoint == 2
-    manager = training.checkpoint_manager(tmp_path / "run", read_only=True)
+    manager = checkpoint.checkpoint_manager(tmp_path / "run", read_only=True)
     assert manager.latest_step() == 2
     # the kept state is finite and resuming from it gives finite parameters
     assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(result.carry.train_state.params))
     obs = ToyEnv().reset(jax.random.PRNGKey(0)).obs
-    state, step = training.restore_train_state(tmp_path / "run", training.make_stage_ppo(cfg), obs)
+    state, step = checkpoint.restore_train_state(tmp_path / "run", learner.make_stage_ppo(cfg), obs)
     assert step == 2 and int(state.step) == 2
     chex.assert_trees_all_equal(state.params, result.carry.train_state.params)
 
@@ -310,7 +312,7 @@ def test_stage_two_switches_the_entropy_coefficient(tmp_path):
     cfg = toy_config(iterations=3, stage2_iteration=2, checkpoint_every=3)
     result = training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
     assert [h["stage"] for h in result.history] == [1, 1, 2]
-    assert training.make_stage_ppo(cfg, 2).config.entropy_coef == cfg.stage2_entropy_coef
+    assert learner.make_stage_ppo(cfg, 2).config.entropy_coef == cfg.stage2_entropy_coef
     # the compiled update of each iteration used its stage's coefficient: the loss is linear in
     # its terms, so (policy + value_coef * value - total) / entropy recovers the coefficient
     used = [(h["ppo/policy_loss"] + cfg.ppo.value_coef * h["ppo/value_loss"]
@@ -334,8 +336,8 @@ def test_stage_two_switches_the_entropy_coefficient(tmp_path):
 
 
 def test_overrides_set_nested_fields_with_their_types():
-    cfg = training.apply_overrides(
-        training.PRESETS["paper"],
+    cfg = cli.apply_overrides(
+        config_lib.PRESETS["paper"],
         ["num_envs=256", "env.stability=com", "network.policy_hidden=[128, 64]",
          "ppo.learning_rate=1e-3", "env.terrain=TEST", "env.noise=None",
          "env.commands.mode=local", "env.randomization=NO_RANDOMIZATION", "ppo.num_epochs=4",
@@ -352,8 +354,8 @@ def test_overrides_set_nested_fields_with_their_types():
 def test_the_footmap_section_takes_its_preset_by_name():
     from jaxloco import footmap
 
-    sparse = training.apply_overrides(training.PRESETS["cpu"], ["env.footmap.sigma=0.3"])
-    cfg = training.apply_overrides(sparse, ["env.footmap=PAPER_FOOTMAP"])
+    sparse = cli.apply_overrides(config_lib.PRESETS["cpu"], ["env.footmap.sigma=0.3"])
+    cfg = cli.apply_overrides(sparse, ["env.footmap=PAPER_FOOTMAP"])
     assert cfg.env.footmap == footmap.PAPER_FOOTMAP != sparse.env.footmap
 
 
@@ -372,21 +374,21 @@ def test_the_footmap_section_takes_its_preset_by_name():
 )
 def test_overrides_reject_bad_fields_naming_them(override, match):
     with pytest.raises(ValueError, match=match):
-        training.apply_overrides(training.PRESETS["cpu"], [override])
+        cli.apply_overrides(config_lib.PRESETS["cpu"], [override])
 
 
-@pytest.mark.parametrize("name", sorted(training.PRESETS))
+@pytest.mark.parametrize("name", sorted(config_lib.PRESETS))
 def test_config_json_round_trip(name, tmp_path):
-    cfg = training.PRESETS[name]
-    training.save_config(cfg, tmp_path / "config.json")
-    assert training.load_config(tmp_path) == cfg
+    cfg = config_lib.PRESETS[name]
+    config_lib.save_config(cfg, tmp_path / "config.json")
+    assert config_lib.load_config(tmp_path) == cfg
 
 
 def test_config_from_dict_rejects_unknown_fields():
-    data = training.config_to_dict(training.PRESETS["cpu"])
+    data = config_lib.config_to_dict(config_lib.PRESETS["cpu"])
     data["env"]["wobble"] = 1
     with pytest.raises(ValueError, match="wobble"):
-        training.config_from_dict(data)
+        config_lib.config_from_dict(data)
 
 
 @pytest.mark.parametrize(
@@ -406,21 +408,21 @@ def test_config_from_dict_rejects_unknown_fields():
 def test_config_from_dict_rejects_values_of_another_type_naming_the_field(field, value, match):
     """A config file is read as its fields' types say; a value of another type fails where it
     is read, naming its dotted path, not later inside training."""
-    data = training.config_to_dict(training.PRESETS["cpu"])
+    data = config_lib.config_to_dict(config_lib.PRESETS["cpu"])
     *sections, name = field
     node = data
     for section in sections:
         node = node[section]
     node[name] = value
     with pytest.raises(ValueError, match=match):
-        training.config_from_dict(data)
+        config_lib.config_from_dict(data)
 
 
 def test_config_from_dict_reads_an_integer_for_a_number_and_a_list_for_a_tuple():
-    data = training.config_to_dict(training.PRESETS["cpu"])
+    data = config_lib.config_to_dict(config_lib.PRESETS["cpu"])
     data["ppo"]["learning_rate"] = 1
     data["env"]["randomization"]["friction"] = [1, 2]
-    cfg = training.config_from_dict(data)
+    cfg = config_lib.config_from_dict(data)
     assert cfg.ppo.learning_rate == 1.0 and isinstance(cfg.ppo.learning_rate, float)
     assert cfg.env.randomization.friction == (1.0, 2.0)
 
@@ -436,7 +438,7 @@ def test_smoke_real_env_one_iteration(tmp_path):
     from jaxloco import randomization, terrain
     from jaxloco.env import EnvConfig
 
-    cfg = training.TrainConfig(
+    cfg = config_lib.TrainConfig(
         num_envs=4, rollout_steps=2, iterations=1, checkpoint_every=1,
         env=EnvConfig(terrain=terrain.TEST, randomization=randomization.RandomizationConfig()),
         network=NetworkConfig(d_model=16, cnn_channels=4, num_heads=2, policy_hidden=(32,),
@@ -448,7 +450,7 @@ def test_smoke_real_env_one_iteration(tmp_path):
     h = result.history[0]
     assert np.isfinite(h["ppo/total_loss"]) and np.isfinite(h["reward/total"])
     assert "reward/stability" in h and "env/terrain_level" in h and "env/power" in h
-    assert training.checkpoint_manager(tmp_path / "run", read_only=True).latest_step() == 1
+    assert checkpoint.checkpoint_manager(tmp_path / "run", read_only=True).latest_step() == 1
     # the checkpoint records the curriculum: each robot's tile as the carry holds it
     saved = checkpoint.read_meta(tmp_path / "run", 1)["curriculum"]
     state = result.carry.env_state
@@ -462,12 +464,12 @@ def test_init_carry_starts_each_robot_on_its_saved_tile():
     from jaxloco import terrain
     from jaxloco.env import EnvConfig
 
-    cfg = training.TrainConfig(
+    cfg = config_lib.TrainConfig(
         num_envs=4, rollout_steps=2, iterations=1, env=EnvConfig(terrain=terrain.TEST),
         network=NetworkConfig(encoder="mlp", policy_hidden=(16,), critic_hidden=(16,)),
     )
     env = training.make_env(cfg)
-    ppo = training.make_stage_ppo(cfg)
+    ppo = learner.make_stage_ppo(cfg)
     types, levels = np.array([5, 0, 3, 2]), np.array([2, 0, 1, 2])
     carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0), tiles=(types, levels))
     np.testing.assert_array_equal(carry.env_state.terrain_type, types)
@@ -477,12 +479,12 @@ def test_init_carry_starts_each_robot_on_its_saved_tile():
     with pytest.raises(ValueError, match=r"'tiles' must be two \(4,\) int arrays"):
         training.init_carry(env, ppo, cfg, jax.random.PRNGKey(0), tiles=(types[:3], levels[:3]))
     good = {"curriculum": {"terrain_type": types.tolist(), "terrain_level": levels.tolist()}}
-    got = training._saved_tiles(good, cfg, num_levels=3, num_types=6)
+    got = _iteration._saved_tiles(good, cfg, num_levels=3, num_types=6)
     np.testing.assert_array_equal(got[0], types)
     np.testing.assert_array_equal(got[1], levels)
     for meta in ({}, {"curriculum": {"terrain_type": [0], "terrain_level": [0]}},
                  {"curriculum": {"terrain_type": types.tolist(), "terrain_level": [0, 0, 0, 3]}}):
-        assert training._saved_tiles(meta, cfg, num_levels=3, num_types=6) is None
+        assert _iteration._saved_tiles(meta, cfg, num_levels=3, num_types=6) is None
     assert training.curriculum_of(carry._replace(env_state=object())) is None
 
 
@@ -492,7 +494,7 @@ def test_the_learning_curve_gains_a_heading_panel_where_the_run_has_heading_erro
     def width(rows, name):
         metrics = tmp_path / f"{name}.jsonl"
         metrics.write_text("".join(json.dumps(r) + "\n" for r in rows))
-        training._plot_learning_curve(metrics, tmp_path / f"{name}.png")
+        _records._plot_learning_curve(metrics, tmp_path / f"{name}.png")
         header = (tmp_path / f"{name}.png").read_bytes()[:24]
         assert header[:4] == b"\x89PNG"
         return int.from_bytes(header[16:20], "big")

@@ -42,8 +42,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxloco import training
-from jaxloco.config import PRESETS, apply_overrides
+from jaxloco import learner, training
+from jaxloco.cli import apply_overrides
+from jaxloco.config import PRESETS
 from jaxloco.env import LocomotionEnv, vmapped
 from jaxloco.interop import brax as jbrax
 
@@ -74,7 +75,7 @@ def raw_env_sps(env: LocomotionEnv, num_envs: int, steps: int, seed: int) -> dic
 
 def train_jaxloco(env: LocomotionEnv, cfg, iterations: int) -> dict:
     """K iterations of jaxloco's PPO; the training state and the timing."""
-    ppo = training.make_stage_ppo(cfg, 1)
+    ppo = learner.make_stage_ppo(cfg, 1)
     carry = training.init_carry(env, ppo, cfg, jax.random.PRNGKey(cfg.seed))
     iteration = training.make_train_iteration(env, ppo, cfg)
     base = jax.random.PRNGKey(cfg.seed)

@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 
 from jaxloco import footmap, kinematics, stability
+from jaxloco.config import NetworkConfig
 from jaxloco.interop import brax as jbrax
-from jaxloco.networks import NetworkConfig, heights_from_scan
+from jaxloco.networks import heights_from_scan
 from jaxloco.observation import Observation
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -236,9 +237,8 @@ def test_brax_ppo_train_runs_on_the_terrain_curriculum():
     curriculum's respawns happen inside the run)."""
     pytest.importorskip("brax", reason=f"brax not installed ({NEEDS})")
     from jaxloco import randomization, terrain
-    from jaxloco.config import TrainConfig
-    from jaxloco.env import EnvConfig, LocomotionEnv
-    from jaxloco.ppo import PPOConfig
+    from jaxloco.config import EnvConfig, PPOConfig, TrainConfig
+    from jaxloco.env import LocomotionEnv
 
     cfg = TrainConfig(
         num_envs=4, rollout_steps=4,

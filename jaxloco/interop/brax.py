@@ -44,9 +44,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxloco.config import TrainConfig
+from jaxloco.config import NetworkConfig, TrainConfig
 from jaxloco.env import EnvState, LocomotionEnv
-from jaxloco.networks import NetworkConfig, heights_from_scan
+from jaxloco.networks import heights_from_scan
 from jaxloco.observation import Observation
 
 __all__ = [

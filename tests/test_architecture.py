@@ -27,6 +27,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     "configs": ("config",),
     "learning": ("networks", "ppo", "learner"),
     "environment": ("robots", "robot", "env"),
+    "interop": ("interop",),
     "running": ("cli", "rundir", "checkpoint", "training"),
     "evaluation": ("evaluation",),
     "deploy": ("export", "play"),

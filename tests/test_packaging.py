@@ -49,12 +49,16 @@ DISTRIBUTION = {
     "jax2onnx": "jax2onnx",
     "onnxruntime": "onnxruntime",
     "imageio": "imageio",
+    "brax": "brax",
+    "mujoco_playground": "playground",
 }
 
 # Files whose imports need the ``deploy`` extra (ONNX export and playback) beyond ``train``
 # (paths relative to the repository; a directory covers everything under it).
 DEPLOY_FILES = ("jaxloco/export.py", "jaxloco/play",
                 "tests/test_deploy.py")
+# ... and those that need the ``interop`` extra (MuJoCo Playground, brax)
+INTEROP_FILES = ("jaxloco/interop", "examples/playground_cop.py", "tests/test_interop.py")
 
 
 # the suite's own modules (a test may import a sibling's helpers, e.g. its toy environment)
@@ -138,16 +142,22 @@ def _sources(*folders: str) -> list[pathlib.Path]:
     return [f for d in folders for f in sorted((ROOT / d).rglob("*.py"))]
 
 
-def _needs_deploy(path: pathlib.Path) -> bool:
+def _under(path: pathlib.Path, places: tuple[str, ...]) -> bool:
     rel = path.relative_to(ROOT).as_posix()
-    return any(rel == d or rel.startswith(d + "/") for d in DEPLOY_FILES)
+    return any(rel == d or rel.startswith(d + "/") for d in places)
+
+
+def _needs_deploy(path: pathlib.Path) -> bool:
+    return _under(path, DEPLOY_FILES)
 
 
 def test_the_train_extra_covers_the_package_and_the_examples():
     files = _sources("jaxloco", "examples")
     assert ROOT / "jaxloco" / "config" / "_env.py" in files  # subpackages are read too
-    for extras, chosen in (({"train"}, [f for f in files if not _needs_deploy(f)]),
-                           ({"deploy"}, files)):
+    core = [f for f in files if not _under(f, INTEROP_FILES)]
+    for extras, chosen in (({"train"}, [f for f in core if not _needs_deploy(f)]),
+                           ({"deploy"}, core),
+                           ({"interop"}, [f for f in files if _under(f, INTEROP_FILES)])):
         have = _closure(extras)
         missing = {f.relative_to(ROOT).as_posix(): sorted(_needed(f) - have) for f in chosen
                if _needed(f) - have}

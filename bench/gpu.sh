@@ -15,14 +15,21 @@
 #   evaluate    the paper's full protocol in parts (bench/protocol.py) for the committed state of
 #               $EVAL_RUNS (default policies/paper-footmap-attention), going on from the parts
 #               committed under docs/results/protocol/; new part CSVs in $OUT/protocol.tgz
+#   brax        brax's PPO beside ours on the same jaxloco environment (bench/brax_vs_jaxloco.py,
+#               flat preset, MLP): env alone, training env steps/s, reward; $OUT/brax_vs_jaxloco.json
+#               (carry .whl-peer as well as .whl)
+#   go1         MuJoCo Playground's Go1 trained by brax PPO with and without the CoP stability
+#               term (examples/playground_cop.py, $GO1_STEPS per arm, default 50 M; $GO1_ARMS);
+#               $OUT/go1.tgz (curves.csv, curves.png, summary.json; carry .whl-peer)
 #   throughput  ours (footmap_attention, attention, mlp on the paper preset) and the peer
 #               (bench/peer_ppo.py, MuJoCo Playground's brax PPO) one after the other, records
 #               with the ratio appended to bench/results/train_throughput.json, copied to $OUT
 #               (carry .whl-peer as well as .whl)
 #
 # Time: the command's limit is $LIMIT_S (default 590 s, for a 600 s timeout); each task but the
-# last gets its own budget ($PROFILE_S 90, $TRAIN_S 300, $EVALUATE_S 300, $THROUGHPUT_S 330),
-# the last one all that is left. Everything a task prints goes to $OUT/log too.
+# last gets its own budget ($PROFILE_S 90, $TRAIN_S 300, $EVALUATE_S 300, $THROUGHPUT_S 330,
+# $BRAX_S 240, $GO1_S 330), the last one all that is left. Everything a task prints goes to
+# $OUT/log too.
 set -o pipefail
 cd "$(dirname "$0")/.." || exit 1
 LIMIT_S=${LIMIT_S:-590}
@@ -160,10 +167,25 @@ task_throughput() {  # task_throughput BUDGET_S
   rm -f "$OUT"/tp_*.log "$OUT/peer.log"  # all in $OUT/log; at most 8 files come back
 }
 
-[ $# -gt 0 ] || { sed -n '2,24p' "$0"; exit 2; }
+task_brax() {  # task_brax BUDGET_S
+  timeout $(( $1 - 5 )) python3 bench/brax_vs_jaxloco.py --preset flat --set network.encoder=mlp \
+    --iterations "${BRAX_ITERATIONS:-60}" --eval-envs 1024 --eval-steps 500 \
+    --json "$OUT/brax_vs_jaxloco.json" 2>&1 | tee -a "$OUT/log"
+}
+
+task_go1() {  # task_go1 BUDGET_S
+  # shellcheck disable=SC2086
+  timeout $(( $1 - 15 )) python3 examples/playground_cop.py --preset playground \
+    --num-timesteps "${GO1_STEPS:-50000000}" --arms ${GO1_ARMS:-baseline stability} \
+    --out runs/go1 2>&1 | tee -a "$OUT/log"
+  tar czf "$OUT/go1.tgz" runs/go1
+}
+
+[ $# -gt 0 ] || { sed -n '2,32p' "$0"; exit 2; }
 if [ "$1" = check ]; then shift; check "$@"; exit; fi
 for t in "$@"; do
-  case $t in profile|train|evaluate|throughput) ;; *) echo "gpu.sh: unknown task '$t'"; exit 2;; esac
+  case $t in profile|train|evaluate|throughput|brax|go1) ;;
+    *) echo "gpu.sh: unknown task '$t'"; exit 2;; esac
 done
 setup
 status=0
@@ -172,7 +194,7 @@ while [ $# -gt 0 ]; do
   if [ $# -eq 0 ]; then
     budget=$(( LIMIT_S - SECONDS ))
   else
-    var=${t^^}_S; defaults=(profile=90 train=300 evaluate=300 throughput=330)
+    var=${t^^}_S; defaults=(profile=90 train=300 evaluate=300 throughput=330 brax=240 go1=330)
     budget=${!var:-$(printf '%s\n' "${defaults[@]}" | sed -n "s/^$t=//p")}
   fi
   echo "== $t: ${budget} s ($(( LIMIT_S - SECONDS )) s left)" | tee -a "$OUT/log"

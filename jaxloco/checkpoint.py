@@ -29,7 +29,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import io
-import logging
 import math
 import sys
 import time
@@ -39,6 +38,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+
+from jaxloco import _logs
 
 if TYPE_CHECKING:
     from jaxloco.config import TrainConfig
@@ -173,20 +174,10 @@ def checkpoint_manager(run_dir: str | Path, keep: int = 3, read_only: bool = Fal
         return ocp.CheckpointManager(Path(run_dir).absolute() / "checkpoints", options=options)
 
 
-@contextlib.contextmanager
 def _without_read_only_notice():
     """orbax warns "Given directory is read only" for every manager opened read-only, which
     this module does on purpose for each restore: drop that one record."""
-
-    def keep(record: logging.LogRecord) -> bool:
-        return not str(record.msg).startswith("Given directory is read only")
-
-    logger = logging.getLogger("absl")
-    logger.addFilter(keep)
-    try:
-        yield
-    finally:
-        logger.removeFilter(keep)
+    return _logs.dropping(lambda r: str(r.msg).startswith("Given directory is read only"))
 
 
 def checkpoint_steps(run_dir: str | Path) -> list[int]:

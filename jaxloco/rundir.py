@@ -38,12 +38,14 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import NamedTuple
 
+from jaxloco import _logs
 from jaxloco.config import ConfigError
 
 __all__ = ["LOCK_NAME", "DiskFullError", "Holder", "RunBusyError", "disk_full_error", "hold",
            "holder", "is_disk_full", "quiet_disk_full_logs"]
 
 LOCK_NAME = ".lock"
+"""The lock file's name inside a run directory."""
 
 try:  # POSIX; elsewhere (Windows) the lock is a no-op and says so once
     import fcntl
@@ -223,7 +225,14 @@ def is_disk_full(exc: BaseException) -> bool:
     """Whether ``exc`` (or an exception it was raised from or during) is a write that failed for
     want of space: ``OSError`` with ``ENOSPC`` or ``EDQUOT``, or an error whose message says
     "No space left on device", or a ``RESOURCE_EXHAUSTED`` of a write (orbax / TensorStore;
-    XLA's out-of-memory is not one)."""
+    XLA's out-of-memory is not one).
+
+    Args:
+      exc: the exception caught; its ``__cause__`` / ``__context__`` chain is searched too.
+
+    Returns:
+      ``True`` when some exception of the chain is a full disk.
+    """
     seen: set[int] = set()
     while exc is not None and id(exc) not in seen:
         seen.add(id(exc))
@@ -258,25 +267,22 @@ def disk_full_error(what: str, run_dir: str | Path, last_good: int | None) -> Di
     return DiskFullError(f"the disk is full: {what} in {run_dir} failed; {then}")
 
 
-@contextlib.contextmanager
-def quiet_disk_full_logs() -> Iterator[None]:
-    """Drop, for the ``with`` block, the ``absl`` log records (orbax's writer threads) that report
+def quiet_disk_full_logs():
+    """Drop, for a ``with`` block, the ``absl`` log records (orbax's writer threads) that report
     a write failed for want of space or a writer stopped after one: the caller raises one
-    :class:`DiskFullError` line for all of them. Other records pass."""
+    :class:`DiskFullError` line for all of them. Other records pass.
 
-    def keep(record: logging.LogRecord) -> bool:
-        text = record.getMessage()
-        if record.exc_info and record.exc_info[1] is not None:
-            if is_disk_full(record.exc_info[1]):
-                return False
-        low = text.lower()
-        return not (any(m in low for m in _FULL_MARKERS) or
-                    ("resource_exhausted" in low and "writ" in low) or
-                    "cannot schedule new futures after shutdown" in low)
+    Returns:
+      The context manager.
+    """
 
-    logger = logging.getLogger("absl")
-    logger.addFilter(keep)
-    try:
-        yield
-    finally:
-        logger.removeFilter(keep)
+    def about_a_full_disk(record: logging.LogRecord) -> bool:
+        if record.exc_info and record.exc_info[1] is not None \
+                and is_disk_full(record.exc_info[1]):
+            return True
+        low = record.getMessage().lower()
+        return (any(m in low for m in _FULL_MARKERS) or
+                ("resource_exhausted" in low and "writ" in low) or
+                "cannot schedule new futures after shutdown" in low)
+
+    return _logs.dropping(about_a_full_disk)

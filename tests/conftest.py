@@ -1,4 +1,5 @@
-"""Test-suite settings: hypothesis profiles, chosen by ``HYPOTHESIS_PROFILE``.
+"""Test-suite settings: hypothesis profiles, chosen by ``HYPOTHESIS_PROFILE``, and the toy
+run that the run-layer fault tests share.
 
 * ``ci`` (default): reproducible (derandomized), 30 examples per property;
 * ``dev``: 30 random examples per run, so repeated local runs explore new inputs;
@@ -7,7 +8,10 @@
 """
 
 import os
+import shutil
+from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, settings
 
 settings.register_profile(
@@ -25,3 +29,25 @@ settings.register_profile(
     "thorough", max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow]
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory) -> Path:
+    """A finished toy run (``test_training.ToyEnv``, no MuJoCo): 4 iterations, checkpoints 2 and
+    4, metrics 0..3. Module-scoped: tests take a copy (``run``)."""
+    from test_training import ToyEnv, toy_config
+
+    from jaxloco import training
+
+    run = tmp_path_factory.mktemp("base") / "run"
+    training.train(toy_config(iterations=4, checkpoint_every=2), run, progress=False,
+                   env=ToyEnv())
+    return run
+
+
+@pytest.fixture
+def run(base_run, tmp_path) -> Path:
+    """A copy of ``base_run`` for one test to change."""
+    dst = tmp_path / "run"
+    shutil.copytree(base_run, dst)
+    return dst

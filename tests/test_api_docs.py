@@ -11,7 +11,7 @@ Rules (each a test, parametrized over modules so a failure names the module and 
   (a string literal right after the assignment, the convention of this code base).
 * A function in ``__all__`` that takes parameters has an ``Args:`` section naming every one of
   them (grouped entries such as ``length_x, length_y: ...`` count), and a ``Returns:`` section
-  unless it is annotated ``-> None``.
+  (``Yields:`` for a generator or context manager) unless it is annotated ``-> None``.
 * In the primitive modules (``frames``, ``stability``, ``commands``, ``kinematics``, ``footmap``,
   ``terrain``: arrays in, arrays out), every array parameter's ``Args`` entry states a shape, as
   does the ``Returns`` section of a function returning an array. A parameter is an array when
@@ -201,7 +201,7 @@ def test_functions_document_args_and_returns(name):
             if undocumented:
                 gaps.append(f"{name}.{n}: 'Args:' does not name {', '.join(undocumented)}")
         returns = inspect.signature(fn).return_annotation
-        if returns not in (None, "None") and "Returns" not in sections:
+        if returns not in (None, "None") and not {"Returns", "Yields"} & set(sections):
             gaps.append(f"{name}.{n}: no 'Returns:' section")
     assert not gaps, _report(gaps)
 

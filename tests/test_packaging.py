@@ -21,8 +21,8 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 # configs (paths relative to ``jaxloco/``).
 JAX_ONLY = ("stability", "commands", "kinematics", "footmap", "frames", "terrain", "curriculum",
             "distributions", "normalization", "observation", "rewards", "randomization",
-            "_validate", "_quiet_mjx", "_moved", "__init__", "config/__init__", "config/_codec",
-            "config/_env", "config/_learning", "config/_robot", "config/_train")
+            "_validate", "_quiet_mjx", "_moved", "_logs", "__init__", "config/__init__",
+            "config/_codec", "config/_env", "config/_learning", "config/_robot", "config/_train")
 
 # Import name -> the distribution that must be declared for it. ``jupyter_client`` comes with
 # nbclient (the notebook test drives nbclient's kernel); everything else is declared directly.

@@ -64,22 +64,6 @@ def _one_error_line(capsys) -> str:
     return err[0]
 
 
-@pytest.fixture(scope="module")
-def base_run(tmp_path_factory) -> Path:
-    """A finished toy run: 4 iterations, checkpoints 2 and 4, metrics 0..3."""
-    run = tmp_path_factory.mktemp("base") / "run"
-    training.train(toy_config(iterations=4, checkpoint_every=2), run, progress=False,
-                   env=ToyEnv())
-    return run
-
-
-@pytest.fixture
-def run(base_run, tmp_path) -> Path:
-    dst = tmp_path / "run"
-    shutil.copytree(base_run, dst)
-    return dst
-
-
 def _metric_iterations(run: Path) -> list[int]:
     return [json.loads(ln)["iteration"] for ln in (run / "metrics.jsonl").read_text().splitlines()]
 

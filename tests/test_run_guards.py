@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import errno
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -52,22 +51,6 @@ class _Holder:
         if self.proc.poll() is None:
             self.proc.terminate()
             self.proc.wait(timeout=30)
-
-
-@pytest.fixture(scope="module")
-def base_run(tmp_path_factory) -> Path:
-    """A finished toy run: 4 iterations, checkpoints 2 and 4."""
-    run = tmp_path_factory.mktemp("guards") / "run"
-    training.train(toy_config(iterations=4, checkpoint_every=2), run, progress=False,
-                   env=ToyEnv())
-    return run
-
-
-@pytest.fixture
-def run(base_run, tmp_path) -> Path:
-    dst = tmp_path / "run"
-    shutil.copytree(base_run, dst)
-    return dst
 
 
 def _error_lines(capsys) -> list[str]:

@@ -91,9 +91,10 @@ def test_banded_convolution_is_xlas_convolution(h, w, cin, cout, k, stride, seed
     convs = {impl: networks._Conv(cout, (k, k), stride, impl=impl) for impl in ("xla", "banded")}
     params = convs["xla"].init(jax.random.key(seed), x)
 
-    def value_and_grads(impl):
+    def value_and_grads(impl):  # one compiled program per form (eager would compile each op)
         f = lambda p, x: jnp.sum(jnp.sin(convs[impl].apply(p, x)))
-        return convs[impl].apply(params, x), jax.grad(f, argnums=(0, 1))(params, x)
+        return jax.jit(lambda p, x: (convs[impl].apply(p, x), jax.grad(f, (0, 1))(p, x)))(
+            params, x)
 
     (y_ref, g_ref), (y, g) = value_and_grads("xla"), value_and_grads("banded")
     assert y.shape == y_ref.shape

@@ -159,6 +159,23 @@ def _take(x: jax.Array, idx: tuple[int, ...]) -> jax.Array:
     return jnp.stack([x[..., i] for i in idx], axis=-1)
 
 
+def _min_of(x: jax.Array) -> jax.Array:
+    """``min`` over the last axis, its gradient all on one minimal element (the first).
+
+    ``jnp.min``'s gradient divides among the elements equal to the result. Where XLA fuses the
+    reduction and recomputes its operand with other rounding (seen on the CPU at backend
+    optimisation level 0, on exactly collinear feet), no element compares equal and the
+    gradient is 0 / 0 = NaN. Picking the element by index first keeps it finite.
+    """
+    i = jnp.argmin(x, axis=-1, keepdims=True)
+    return jnp.take_along_axis(x, i, axis=-1)[..., 0]
+
+
+def _max_of(x: jax.Array) -> jax.Array:
+    """``max`` over the last axis, its gradient all on one maximal element (see ``_min_of``)."""
+    return -_min_of(-x)
+
+
 def _safe_sqrt(x: jax.Array) -> jax.Array:
     """``sqrt(x)`` for ``x >= 0`` with a zero (not infinite) gradient at ``x = 0``.
 
@@ -222,7 +239,7 @@ def _signed_margin(p: jax.Array, feet: jax.Array, contact: jax.Array) -> jax.Arr
     t = jnp.where(has_len, jnp.clip(t, 0.0, 1.0), 0.0)
     rx, ry = ax + t * ex, ay + t * ey  # residual, computed directly: no cancellation in |r|
     seg_contact = _take(contact, _SEG_I) & _take(contact, _SEG_J)
-    d2 = jnp.min(jnp.where(seg_contact, rx * rx + ry * ry, big), axis=-1)
+    d2 = _min_of(jnp.where(seg_contact, rx * rx + ry * ry, big))
     dist = _safe_sqrt(jnp.where(any_contact, d2, 0.0))
 
     # Edge-line margin g over the unit normals u of the 6 contacted pairs.
@@ -232,9 +249,9 @@ def _signed_margin(p: jax.Array, feet: jax.Array, contact: jax.Array) -> jax.Arr
     ux, uy = -ey[..., _N_POINTS:] * inv_len, ex[..., _N_POINTS:] * inv_len
     proj = ux[..., :, None] * x[..., None, :] + uy[..., :, None] * y[..., None, :]  # (..., 6, 4)
     c = contact[..., None, :]
-    hi = jnp.max(jnp.where(c, proj, -big), axis=-1)  # max_k  u.(f_k - p)
-    lo = jnp.min(jnp.where(c, proj, big), axis=-1)  # -max_k -u.(f_k - p)
-    g = jnp.min(jnp.where(pair_ok, jnp.minimum(hi, -lo), big), axis=-1)
+    hi = _max_of(jnp.where(c, proj, -big))  # max_k  u.(f_k - p)
+    lo = _min_of(jnp.where(c, proj, big))  # -max_k -u.(f_k - p)
+    g = _min_of(jnp.where(pair_ok, jnp.minimum(hi, -lo), big))
 
     inside = jnp.any(pair_ok, axis=-1) & (g > 0) & (dist <= g + slack)
     margin = jnp.where(inside, g, 0.0 - dist)  # 0 - dist: +0.0, not -0.0, on the boundary

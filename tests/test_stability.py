@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -581,6 +585,30 @@ def test_gradients_are_finite_on_degenerate_inputs(case, com_height):
     p, feet, mask = (np.asarray(x, np.float32) for x in _DEGENERATE[case])
     out = _degenerate_values_and_grads(p, feet, mask.astype(bool), np.float32(com_height))
     assert _all_finite(out)
+
+
+def test_degenerate_gradients_stay_finite_when_xla_compiles_with_other_rounding():
+    # law: the gradients above are finite whatever XLA's code generation, not by its accident.
+    # At backend optimisation level 0 XLA recomputes the fused margin's operands with other
+    # rounding; jnp.min / jnp.max's gradient (divided among the elements equal to the result)
+    # was 0 / 0 there on exactly collinear feet and on a vertex (NaN in 6 of these cases).
+    script = (
+        "import sys; sys.path.insert(0, 'tests')\n"
+        "import numpy as np, test_stability as T\n"
+        "for case, (p, feet, mask) in T._DEGENERATE.items():\n"
+        "    for z in (0.0, 0.3):\n"
+        "        p_, f_, m_ = (np.asarray(x, np.float32) for x in (p, feet, mask))\n"
+        "        out = T._degenerate_values_and_grads(p_, f_, m_.astype(bool), np.float32(z))\n"
+        "        print(case, z, T._all_finite(out))\n"
+    )
+    env = {**os.environ, "JAX_PLATFORMS": "cpu",
+           "XLA_FLAGS": "--xla_backend_optimization_level=0 --xla_cpu_multi_thread_eigen=false"}
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         env=env, cwd=Path(__file__).resolve().parents[1], timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = out.stdout.splitlines()
+    assert len(lines) == 2 * len(_DEGENERATE)
+    assert [line for line in lines if not line.endswith("True")] == []
 
 
 def test_gradients_are_finite_at_zero_and_negative_forces():

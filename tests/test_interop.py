@@ -296,6 +296,8 @@ def _independent_foot_state(env, data):
     forces = np.zeros(4)
     for i in range(d.ncon):
         c = d.contact[i]
+        if c.efc_address < 0:  # an MJX contact slot that is not active: no force, and
+            continue  # mj_contactForce would read efc_force[-1...] (another process's garbage)
         f = np.zeros(6)
         mujoco.mj_contactForce(m, d, i, f)  # contact frame: normal, then tangents
         W_f = c.frame.reshape(3, 3).T @ f[:3]  # force of geom1 on geom2, world frame
@@ -311,21 +313,16 @@ def test_go1_stability_term_is_cop_margin_of_the_go1s_own_feet(go1):
     # forces computed independently (plain MuJoCo on the same state); the reward term is
     # weight * stability_reward(margin); both finite. Standing on its feet (the end of the
     # rollout) the CoP is inside the support polygon, so the margin is positive there.
-    # Tolerances: the two readings agree to 1e-8 m on most machines, but a foot hovering at the
-    # edge of its contact margin (dist ~ includemargin) carries a few hundredths of a newton
-    # that the float32 step and the float64 reading can count differently (seen once on CI:
-    # 6e-5 m on a 24 mm margin). 0.1 N and 0.1 mm are far below what a wrong foot order, frame
-    # or sign would give (tens of newtons, centimetres).
     env, states = go1
     for s in states[1:]:
         feet_xy, forces = _independent_foot_state(env, s.data)
         fs = env.foot_state(s.data)
-        np.testing.assert_allclose(fs.normal_forces, forces, rtol=1e-4, atol=0.1)
-        np.testing.assert_allclose(fs.feet_xy, feet_xy, atol=1e-5)
+        np.testing.assert_allclose(fs.normal_forces, forces, rtol=1e-5, atol=1e-3)
+        np.testing.assert_allclose(fs.feet_xy, feet_xy, atol=1e-6)
         expected = stability.cop_margin(feet_xy, forces)
         margin = s.metrics["stability/margin"]
         assert np.isfinite(margin)
-        np.testing.assert_allclose(margin, expected, atol=1e-4)
+        np.testing.assert_allclose(margin, expected, atol=2e-6)
         np.testing.assert_allclose(s.metrics["reward/stability"],
                                    env.config.weight * stability.stability_reward(margin),
                                    rtol=1e-6, atol=1e-9)

@@ -285,32 +285,43 @@ def go1():
 
 
 def _independent_foot_state(env, data):
-    """Feet and vertical foot forces from plain MuJoCo (``mj_contactForce``) on the same data."""
+    """Feet and vertical foot forces read in numpy from MJX's own contact solution (not through
+    ``jaxloco.robot``): every active contact slot's force (MuJoCo's pyramidal or elliptic rows)
+    in the world frame. (Not
+    ``mj_contactForce`` on ``mjx.get_data``: in a long-lived process that read garbage, up to
+    -6e228 N, for some slots.)"""
     import mujoco
-    from mujoco import mjx
 
     pg = _playground()
     m = env.mj_model
-    d = mjx.get_data(m, data)
+    contact, efc_force = data._impl.contact, np.asarray(data._impl.efc_force)
+    adr, dim = np.asarray(contact.efc_address), np.asarray(contact.dim)
+    active = (adr >= 0) & (np.asarray(contact.dist) < np.asarray(contact.includemargin))
     geoms = [m.geom(name).id for name in pg.GO1_FEET]
+    pyramidal = int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_PYRAMIDAL)
     forces = np.zeros(4)
-    for i in range(d.ncon):
-        c = d.contact[i]
-        if c.efc_address < 0:  # an MJX contact slot that is not active: no force, and
-            continue  # mj_contactForce would read efc_force[-1...] (another process's garbage)
-        f = np.zeros(6)
-        mujoco.mj_contactForce(m, d, i, f)  # contact frame: normal, then tangents
-        W_f = c.frame.reshape(3, 3).T @ f[:3]  # force of geom1 on geom2, world frame
+    for i in np.nonzero(active)[0]:
+        g1, g2 = np.asarray(contact.geom)[i]
+        if g1 not in geoms and g2 not in geoms:
+            continue
+        n = dim[i]
+        if pyramidal and n > 1:  # 2 (n - 1) edge rows: normal = their sum, tangents differences
+            r = efc_force[adr[i]:adr[i] + 2 * (n - 1)]
+            mu = np.asarray(contact.friction)[i]
+            f = np.array([r.sum(), *((r[0:4:2] - r[1:4:2]) * mu[:2])][:3] + [0.0] * (3 - min(n, 3)))
+        else:
+            f = np.pad(efc_force[adr[i]:adr[i] + min(n, 3)], (0, 3 - min(n, 3)))
+        W_f = np.asarray(contact.frame)[i].reshape(3, 3).T @ f  # geom1 on geom2, world frame
         for k, g in enumerate(geoms):
-            forces[k] += W_f[2] * ((c.geom2 == g) - (c.geom1 == g))
-    sites = np.array([d.site_xpos[m.site(name).id] for name in pg.GO1_FEET])
-    trunk = d.xpos[m.body("trunk").id]
+            forces[k] += W_f[2] * (int(g2 == g) - int(g1 == g))
+    sites = np.array([np.asarray(data.site_xpos)[m.site(name).id] for name in pg.GO1_FEET])
+    trunk = np.asarray(data.xpos)[m.body("trunk").id]
     return sites[:, :2] - trunk[:2], forces
 
 
 def test_go1_stability_term_is_cop_margin_of_the_go1s_own_feet(go1):
     # Law: the wrapper's margin equals jaxloco.stability.cop_margin of the Go1's feet and foot
-    # forces computed independently (plain MuJoCo on the same state); the reward term is
+    # forces read independently (numpy, from MJX's contact solution); the reward term is
     # weight * stability_reward(margin); both finite. Standing on its feet (the end of the
     # rollout) the CoP is inside the support polygon, so the margin is positive there.
     env, states = go1

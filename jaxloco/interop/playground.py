@@ -8,8 +8,8 @@ primitives, reading everything from the Go1's own simulation state:
   jaxloco's foot order), world frame, minus the trunk's position, so that the numbers stay small
   (``jaxloco.stability`` is invariant under translating and rotating the frame);
 * foot normal forces: the vertical component of the terrain's contact force on each foot sphere
-  (MJX's contact solution, ``jaxloco.robot.geom_contact_forces``; the Go1's feet have
-  ``condim=1``, so the contact force is the normal force alone);
+  (MJX's contact solution, ``jaxloco.robot.geom_contact_forces``: normal and friction, the
+  foot-floor contacts having ``condim=3``; on flat ground the vertical part is the normal force);
 * the margin: ``jaxloco.stability.cop_margin`` of those, a foot counting as in contact above
   ``StabilityConfig.min_force``; the reward term ``weight * stability_reward(margin)``.
 

@@ -286,34 +286,34 @@ def go1():
 
 def _independent_foot_state(env, data):
     """Feet and vertical foot forces read in numpy from MJX's own contact solution (not through
-    ``jaxloco.robot``): every active contact slot's force (MuJoCo's pyramidal or elliptic rows)
-    in the world frame. (Not
-    ``mj_contactForce`` on ``mjx.get_data``: in a long-lived process that read garbage, up to
-    -6e228 N, for some slots.)"""
+    ``jaxloco.robot``): every active contact slot's force in the world frame. Not
+    ``mj_contactForce`` on ``mjx.get_data``: in a long-lived process that read garbage (up to
+    -6e228 N) for some slots."""
     import mujoco
 
     pg = _playground()
     m = env.mj_model
     contact, efc_force = data._impl.contact, np.asarray(data._impl.efc_force)
     adr, dim = np.asarray(contact.efc_address), np.asarray(contact.dim)
+    geom, frame = np.asarray(contact.geom), np.asarray(contact.frame).reshape(-1, 3, 3)
+    friction = np.asarray(contact.friction)
     active = (adr >= 0) & (np.asarray(contact.dist) < np.asarray(contact.includemargin))
-    geoms = [m.geom(name).id for name in pg.GO1_FEET]
     pyramidal = int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    feet = [m.geom(name).id for name in pg.GO1_FEET]
     forces = np.zeros(4)
     for i in np.nonzero(active)[0]:
-        g1, g2 = np.asarray(contact.geom)[i]
-        if g1 not in geoms and g2 not in geoms:
-            continue
-        n = dim[i]
-        if pyramidal and n > 1:  # 2 (n - 1) edge rows: normal = their sum, tangents differences
-            r = efc_force[adr[i]:adr[i] + 2 * (n - 1)]
-            mu = np.asarray(contact.friction)[i]
-            f = np.array([r.sum(), *((r[0:4:2] - r[1:4:2]) * mu[:2])][:3] + [0.0] * (3 - min(n, 3)))
+        a, n = adr[i], dim[i]
+        f = np.zeros(3)  # contact frame: normal, tangent 1, tangent 2
+        if pyramidal and n > 1:  # 2 (n - 1) edge rows: the normal is their sum, a tangent
+            r = efc_force[a:a + 2 * (n - 1)]  # the difference of a pair times its friction
+            f[0] = r.sum()
+            for j in range(min(n - 1, 2)):
+                f[1 + j] = (r[2 * j] - r[2 * j + 1]) * friction[i, j]
         else:
-            f = np.pad(efc_force[adr[i]:adr[i] + min(n, 3)], (0, 3 - min(n, 3)))
-        W_f = np.asarray(contact.frame)[i].reshape(3, 3).T @ f  # geom1 on geom2, world frame
-        for k, g in enumerate(geoms):
-            forces[k] += W_f[2] * (int(g2 == g) - int(g1 == g))
+            f[:min(n, 3)] = efc_force[a:a + min(n, 3)]
+        W_f = frame[i].T @ f  # force of geom1 on geom2, world frame
+        for k, g in enumerate(feet):
+            forces[k] += W_f[2] * (int(geom[i, 1] == g) - int(geom[i, 0] == g))
     sites = np.array([np.asarray(data.site_xpos)[m.site(name).id] for name in pg.GO1_FEET])
     trunk = np.asarray(data.xpos)[m.body("trunk").id]
     return sites[:, :2] - trunk[:2], forces

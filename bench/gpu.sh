@@ -4,8 +4,10 @@
 #   check       (on this machine, before a device command) the size of what travels: the
 #               tracked tree, untracked files git does not ignore and the carried folders named
 #               as arguments (default .whl), against the device's 64 MiB; fails when over
+#   conv        the 57-channel convolution in each form (bench/conv_forms.py): checked against
+#               full float32, then timed at one minibatch; $OUT/conv_forms.json
 #   profile     whole PPO updates of the paper's encoder per variant (bench/profile_update.py),
-#               $OUT/updates.json; a later `train` in the same command trains with the fastest
+#               $OUT/updates.json ($VARIANTS, $TRACE: the variants to trace); a later `train` in the same command trains with the fastest
 #               variant that keeps float32 arithmetic (bench/pick_variant.py)
 #   train       the paper's run resumed from its committed state (policies/paper-footmap-attention,
 #               or $FROM) until the time left less the export margin, exported to $OUT/<run>.tgz;
@@ -90,7 +92,12 @@ PY
 task_profile() {  # task_profile BUDGET_S
   timeout "$1" python3 bench/profile_update.py --skip-components --repeats 3 \
     --variants ${VARIANTS:-folded_f32 folded_tf32 banded_tf32 banded_f32} \
-    --time-budget $(( $1 - 30 )) --out "$OUT/updates.json" 2>&1 | tee -a "$OUT/log"
+    --trace ${TRACE:-} --time-budget $(( $1 - 30 )) --out "$OUT/updates.json" 2>&1 |
+    tee -a "$OUT/log"
+}
+
+task_conv() {  # task_conv BUDGET_S
+  timeout "$1" python3 bench/conv_forms.py --out "$OUT/conv_forms.json" 2>&1 | tee -a "$OUT/log"
 }
 
 task_train() {  # task_train BUDGET_S
@@ -184,7 +191,7 @@ task_go1() {  # task_go1 BUDGET_S
 [ $# -gt 0 ] || { sed -n '2,32p' "$0"; exit 2; }
 if [ "$1" = check ]; then shift; check "$@"; exit; fi
 for t in "$@"; do
-  case $t in profile|train|evaluate|throughput|brax|go1) ;;
+  case $t in conv|profile|train|evaluate|throughput|brax|go1) ;;
     *) echo "gpu.sh: unknown task '$t'"; exit 2;; esac
 done
 setup
@@ -194,7 +201,7 @@ while [ $# -gt 0 ]; do
   if [ $# -eq 0 ]; then
     budget=$(( LIMIT_S - SECONDS ))
   else
-    var=${t^^}_S; defaults=(profile=90 train=300 evaluate=300 throughput=330 brax=240 go1=330)
+    var=${t^^}_S; defaults=(conv=120 profile=90 train=300 evaluate=300 throughput=330 brax=240 go1=330)
     budget=${!var:-$(printf '%s\n' "${defaults[@]}" | sed -n "s/^$t=//p")}
   fi
   echo "== $t: ${budget} s ($(( LIMIT_S - SECONDS )) s left)" | tee -a "$OUT/log"

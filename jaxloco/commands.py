@@ -93,6 +93,12 @@ class CommandConfig:
         component is a target heading sampled in this range (legged_gym: ``(-pi, pi)``) and the
         yaw-rate command follows from it (:func:`resolve_heading`), clipped to ``yaw_rate``.
       heading_gain: 1/s, yaw-rate command per radian of heading error (legged_gym: 0.5).
+      heading_along_velocity: with heading commands in ``"global"`` mode, the probability
+        (``0..1``) that a sampled command's target heading is the direction of its own linear
+        velocity, ``atan2(vy, vx)`` in the world frame, so that the robot is asked to walk
+        forward (the evaluation protocol's case); otherwise, and for a zeroed linear command,
+        the heading is drawn from ``heading``. ``0`` (default) draws every heading independently
+        of the velocity (legged_gym).
     """
 
     lin_vel_x: tuple[float, float] = (-1.0, 1.0)
@@ -103,6 +109,7 @@ class CommandConfig:
     zero_below: float = 0.2
     heading: tuple[float, float] | None = None
     heading_gain: float = 0.5
+    heading_along_velocity: float = 0.0
 
     def __post_init__(self) -> None:
         fn = "CommandConfig"
@@ -128,6 +135,19 @@ class CommandConfig:
                 f"{fn}: argument 'zero_below' must be >= 0 and finite; got {self.zero_below!r}"
             )
         object.__setattr__(self, "zero_below", zero_below)
+        share = _validate.real(fn, "heading_along_velocity", self.heading_along_velocity)
+        if not 0.0 <= share <= 1.0:
+            raise ValueError(
+                f"{fn}: argument 'heading_along_velocity' must be in [0, 1]; got "
+                f"{self.heading_along_velocity!r}"
+            )
+        if share > 0 and (self.heading is None or self.mode != "global"):
+            raise ValueError(
+                f"{fn}: argument 'heading_along_velocity' = {share} needs heading commands "
+                f"(heading=(low, high)) in 'global' mode; got heading={self.heading!r}, "
+                f"mode={self.mode!r}"
+            )
+        object.__setattr__(self, "heading_along_velocity", share)
 
     @property
     def low(self) -> tuple[float, float, float]:
@@ -195,11 +215,18 @@ def sample_command(
     shape = _batch_shape("sample_command", shape)
     low = jnp.asarray(config.low, jnp.float32)
     high = jnp.asarray(config.high, jnp.float32)
+    if config.heading_along_velocity > 0:  # a second draw only then: other configs unchanged
+        key, key_along = jax.random.split(key)
     u = jax.random.uniform(key, shape + (3,), jnp.float32)
     cmd = jnp.clip(low + u * (high - low), low, high)
     if config.zero_below > 0:
         keep = jnp.linalg.norm(cmd[..., :2], axis=-1, keepdims=True) > config.zero_below
         cmd = jnp.concatenate([jnp.where(keep, cmd[..., :2], 0.0), cmd[..., 2:]], axis=-1)
+    if config.heading_along_velocity > 0:
+        moving = jnp.any(cmd[..., :2] != 0.0, axis=-1)
+        along = jax.random.bernoulli(key_along, config.heading_along_velocity, shape) & moving
+        ahead = jnp.arctan2(cmd[..., 1], cmd[..., 0])
+        cmd = cmd.at[..., 2].set(jnp.where(along, ahead, cmd[..., 2]))
     return cmd
 
 

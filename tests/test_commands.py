@@ -200,11 +200,37 @@ def test_config_defaults_follow_legged_gym_and_the_paper():
      ({"lin_vel_x": (-3e38, 3e38)}, "lin_vel_x"),  # finite, but high - low overflows float32
      ({"lin_vel_x": 0.7}, "lin_vel_x"), ({"lin_vel_x": "ab"}, "lin_vel_x"),
      ({"heading": ()}, "heading"), ({"resampling_time": np.inf}, "resampling_time"),
-     ({"zero_below": np.inf}, "zero_below"), ({"heading_gain": np.nan}, "heading_gain")],
+     ({"zero_below": np.inf}, "zero_below"), ({"heading_gain": np.nan}, "heading_gain"),
+     ({"heading_along_velocity": 1.5, "heading": (-1.0, 1.0)}, "heading_along_velocity"),
+     ({"heading_along_velocity": 0.5}, "heading_along_velocity"),  # no heading commands
+     ({"heading_along_velocity": 0.5, "heading": (-1.0, 1.0), "mode": "local"},
+      "heading_along_velocity")],
 )
 def test_config_rejects_bad_values_naming_the_field(kwargs, name):
     with pytest.raises(ValueError, match=f"CommandConfig: argument '{name}'.*got"):
         C.CommandConfig(**kwargs)
+
+
+@given(seed=st.integers(0, 2**31 - 1), share=st.sampled_from([0.0, 0.3, 1.0]))
+def test_headings_along_the_velocity_point_the_robot_at_its_command(seed, share):
+    # law: with heading_along_velocity = p, a moving command's target heading is atan2(vy, vx)
+    # (the command then lies straight ahead of a robot that holds its heading) with probability
+    # p, independently drawn otherwise; the linear parts are distributed as without it, and a
+    # zeroed command keeps a drawn heading.
+    pi = float(np.pi)
+    cfg = C.CommandConfig(heading=(-pi, pi), heading_along_velocity=share)
+    cmd = np.asarray(C.sample_command(jax.random.key(seed), cfg, (4000,)))
+    moving = np.any(cmd[:, :2] != 0, axis=-1)
+    ahead = np.arctan2(cmd[:, 1], cmd[:, 0])
+    along = moving & (np.abs(cmd[:, 2] - ahead) < 1e-6)
+    assert np.all(np.abs(cmd[:, 2]) <= pi + 1e-6)
+    # 4000 draws, ~3870 moving: the share within 5 standard errors (sqrt(p (1 - p) / n) <= 0.008)
+    assert abs(along[moving].mean() - share) < 0.04
+    np.testing.assert_array_less(np.abs(cmd[:, :2]), 1.0 + 1e-6)
+    base = np.asarray(C.sample_command(jax.random.key(seed), C.CommandConfig(heading=(-pi, pi)),
+                                       (4000,)))
+    if share == 0.0:  # no second draw: exactly legged_gym's samples
+        np.testing.assert_array_equal(cmd, base)
 
 
 def test_config_rejects_a_non_number_with_a_type_error_naming_the_field():

@@ -7,8 +7,12 @@
 #   conv        the 57-channel convolution in each form (bench/conv_forms.py): checked against
 #               full float32, then timed at one minibatch; $OUT/conv_forms.json
 #   profile     whole PPO updates of the paper's encoder per variant (bench/profile_update.py),
-#               $OUT/updates.json ($VARIANTS, $TRACE: the variants to trace); a later `train` in the same command trains with the fastest
-#               variant that keeps float32 arithmetic (bench/pick_variant.py)
+#               $OUT/updates.json ($VARIANTS; $TRACE: the variants to trace); a later `train`
+#               in the same command trains with the fastest variant that keeps float32
+#               arithmetic (bench/pick_variant.py)
+#   curve       new runs of --preset paper, the float32 reference and the profile's fastest
+#               variant (bfloat16 allowed), side by side on the card from one seed, for
+#               $CURVE_ITERATIONS (200); both metrics.jsonl to $OUT (bench/plot_curves.py)
 #   train       the paper's run resumed from its committed state (policies/paper-footmap-attention,
 #               or $FROM) until the time left less the export margin, exported to $OUT/<run>.tgz;
 #               ENCODER=mlp trains the MLP baseline (policies/paper-mlp) up to the paper's
@@ -145,6 +149,34 @@ task_train() {  # task_train BUDGET_S
   return "$rc"
 }
 
+task_curve() {  # task_curve BUDGET_S
+  # the float32 reference and the fastest update variant of $OUT/updates.json (bfloat16 allowed;
+  # the defaults when none was measured) trained side by side on one card from one seed, new
+  # runs of --preset paper, each on its share of the memory, until $CURVE_ITERATIONS or the
+  # budget; metrics.jsonl of both to $OUT
+  local budget=$1 fast=() s
+  if [ -s "$OUT/updates.json" ]; then
+    for s in $(python3 bench/pick_variant.py --allow-bf16 "$OUT/updates.json" 2> >(tee -a "$OUT/log" >&2)); do
+      fast+=(--set "$s")
+    done
+  fi
+  rm -rf runs/curve-f32 runs/curve-fast
+  for arm in f32 fast; do
+    local sets=()
+    [ "$arm" = fast ] && sets=("${fast[@]}")
+    XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 timeout $(( budget - 5 )) python3 examples/train.py \
+      --preset paper --run-dir runs/curve-$arm --iterations "${CURVE_ITERATIONS:-200}" \
+      --set log_every=10 --set checkpoint_every=100 "${sets[@]}" --no-progress \
+      --time-limit $(( budget - 25 )) > "$OUT/curve-$arm.log" 2>&1 &
+  done
+  wait
+  for arm in f32 fast; do
+    sed "s/^/[$arm] /" "$OUT/curve-$arm.log" >> "$OUT/log"; tail -3 "$OUT/curve-$arm.log"
+    cp runs/curve-$arm/metrics.jsonl "$OUT/curve-$arm-metrics.jsonl" 2>/dev/null
+  done
+  rm -f "$OUT"/curve-*.log
+}
+
 task_evaluate() {  # task_evaluate BUDGET_S
   local budget=$1 start=$SECONDS spec left
   for spec in ${EVAL_RUNS:-policies/paper-footmap-attention}; do
@@ -191,7 +223,7 @@ task_go1() {  # task_go1 BUDGET_S
 [ $# -gt 0 ] || { sed -n '2,32p' "$0"; exit 2; }
 if [ "$1" = check ]; then shift; check "$@"; exit; fi
 for t in "$@"; do
-  case $t in conv|profile|train|evaluate|throughput|brax|go1) ;;
+  case $t in conv|profile|curve|train|evaluate|throughput|brax|go1) ;;
     *) echo "gpu.sh: unknown task '$t'"; exit 2;; esac
 done
 setup
@@ -201,7 +233,7 @@ while [ $# -gt 0 ]; do
   if [ $# -eq 0 ]; then
     budget=$(( LIMIT_S - SECONDS ))
   else
-    var=${t^^}_S; defaults=(conv=120 profile=90 train=300 evaluate=300 throughput=330 brax=240 go1=330)
+    var=${t^^}_S; defaults=(conv=120 profile=90 curve=330 train=300 evaluate=300 throughput=330 brax=240 go1=330)
     budget=${!var:-$(printf '%s\n' "${defaults[@]}" | sed -n "s/^$t=//p")}
   fi
   echo "== $t: ${budget} s ($(( LIMIT_S - SECONDS )) s left)" | tee -a "$OUT/log"

@@ -7,7 +7,9 @@ left out until a training run shows it learns the same). Prints ``network.KEY=VA
 ``bench/gpu_curriculum.sh``'s ``$SETS``, the chosen variant and its time on stderr; nothing when
 no such variant was measured (the defaults then train).
 
-Usage: ``SETS="$SETS $(python3 bench/pick_variant.py $OUT/updates.json)"``
+Usage: ``SETS="$SETS $(python3 bench/pick_variant.py $OUT/updates.json)"``;
+``--allow-bf16`` picks among every variant (``bench/gpu.sh curve`` compares its learning curve
+with float32's).
 """
 
 from __future__ import annotations
@@ -16,10 +18,11 @@ import json
 import sys
 
 
-def pick(result: dict) -> tuple[str, dict, float] | None:
-    """``(variant, overrides, update s)`` of the fastest float32 variant in ``result``."""
+def pick(result: dict, allow_bf16: bool = False) -> tuple[str, dict, float] | None:
+    """``(variant, overrides, update s)`` of the fastest float32 variant in ``result`` (any
+    dtype with ``allow_bf16``: for a learning-curve comparison against float32)."""
     def float32(row: dict) -> bool:
-        return row["overrides"].get("compute_dtype", "float32") == "float32"
+        return allow_bf16 or row["overrides"].get("compute_dtype", "float32") == "float32"
 
     rows = [r for r in result.get("updates", []) if "error" not in r and float32(r)]
     best = min(rows, key=lambda r: r["update_s"], default=None)
@@ -27,12 +30,14 @@ def pick(result: dict) -> tuple[str, dict, float] | None:
 
 
 def main(argv: list[str]) -> int:
+    allow_bf16 = "--allow-bf16" in argv
+    argv = [a for a in argv if a != "--allow-bf16"]
     if len(argv) != 1:
-        print("usage: pick_variant.py UPDATES_JSON", file=sys.stderr)
+        print("usage: pick_variant.py [--allow-bf16] UPDATES_JSON", file=sys.stderr)
         return 2
     try:
         with open(argv[0]) as f:
-            chosen = pick(json.load(f))
+            chosen = pick(json.load(f), allow_bf16)
     except (OSError, json.JSONDecodeError) as e:
         print(f"pick_variant.py: no variant chosen ({e})", file=sys.stderr)
         return 0

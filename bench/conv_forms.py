@@ -143,6 +143,9 @@ def main(argv=None) -> int:
               "device": f"{dev.platform} {dev.device_kind}", "jax": jax.__version__}
     print(f"# conv forms, {result['date']}, {result['device']}, jax {jax.__version__}")
     result["check"] = check(a.check_n, seed=7)
+    if a.out:  # the check alone, in case the timing is cut short
+        with open(a.out, "w") as f:
+            json.dump(result, f, indent=1)
     tol = {"float32": 1e-3, "bfloat16": 2e-2}
     ok = {(r["form"], r["dtype"]) for r in result["check"]
           if "error" not in r and max(r["out"], r["dx"], r["dk"]) < tol[r["dtype"]]}

@@ -1,4 +1,5 @@
-"""Laws of jaxloco.curriculum: levels move up and down, wrap randomly past the top; type blocks."""
+"""Laws of jaxloco.curriculum: levels move up and down, wrap randomly past the top; type blocks;
+the per-type statistics training logs."""
 
 from __future__ import annotations
 
@@ -11,7 +12,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from jaxloco import terrain
-from jaxloco.curriculum import assign_types, initial_levels, update_levels
+from jaxloco.curriculum import (
+    assign_types,
+    initial_levels,
+    level_moves,
+    stats_by_type,
+    type_groups,
+    update_levels,
+)
 
 KEY = jax.random.key(0)
 L, TILE = 10, 8.0
@@ -109,3 +117,50 @@ def test_assign_types_rejects_bad_weights():
 def test_initial_levels_range():
     lv = np.asarray(initial_levels(KEY, (1000,), 5))
     assert lv.min() == 0 and lv.max() == 5
+
+
+def test_level_moves_is_the_verdict_update_levels_applies():
+    walked = jnp.array([4.1, 3.0, 1.0, 0.0])
+    commanded = jnp.array([20.0, 4.0, 10.0, 0.0])
+    up, down = level_moves(walked, commanded, tile_size=TILE)
+    # 4.1 > 4: up (even below half the command); 3 m of 4: neither; 1 < 5: down; 0 of 0: neither
+    assert up.tolist() == [True, False, False, False]
+    assert down.tolist() == [False, False, True, False]
+    levels = jnp.array([3, 3, 3, 3])
+    np.testing.assert_array_equal(update(levels, walked, commanded),
+                                  levels + up.astype(int) - down.astype(int))
+
+
+def test_type_groups_pool_the_columns_of_one_name():
+    names, group = type_groups(["flat", "stones", "flat", "gaps"])
+    assert names == ("flat", "stones", "gaps") and group.tolist() == [0, 1, 0, 2]
+    assert group.dtype == np.int32
+    with pytest.raises(ValueError, match="type_names"):
+        type_groups([])
+
+
+def test_stats_by_type_by_hand():
+    # Columns flat, stones, flat, gaps, pits -> types flat (columns 0, 2), stones, gaps, pits.
+    # Two steps (rows) of five robots (columns of the arrays), on grid columns 0 1 2 1 3.
+    names, group = type_groups(["flat", "stones", "flat", "gaps", "pits"])
+    col = jnp.array([[0, 1, 2, 1, 3], [0, 1, 2, 1, 3]])
+    level = jnp.array([[2, 1, 4, 0, 7], [3, 1, 4, 0, 7]])
+    reset = jnp.array([[0, 1, 0, 0, 0], [1, 0, 1, 1, 0]])
+    up = jnp.array([[1, 0, 0, 0, 0], [1, 0, 0, 0, 0]])  # robot 0's first 1: no reset, ignored
+    down = jnp.array([[0, 1, 0, 0, 0], [0, 0, 0, 1, 0]])
+    s = stats_by_type(col, level, reset, up, down, group, len(names))
+    # flat: levels 2, 4, 3, 4 -> 13 / 4 = 3.25; resets at (1, 0) and (1, 2): 2, one of them up
+    #   -> promoted 1 / 2, demoted 0 / 2.
+    # stones: levels 1, 0, 1, 0 -> 0.5; resets at (0, 1) and (1, 3), both down -> 0 and 1.
+    # gaps: levels 7, 7 -> 7; no reset -> NaN shares. pits: no robot -> NaN level and shares.
+    nan = np.nan
+    np.testing.assert_allclose(s.level, [3.25, 0.5, 7.0, nan])
+    np.testing.assert_allclose(s.promoted, [0.5, 0.0, nan, nan])
+    np.testing.assert_allclose(s.demoted, [0.0, 1.0, nan, nan])
+    np.testing.assert_array_equal(s.samples, [4, 4, 2, 0])
+    np.testing.assert_array_equal(s.resets, [2, 2, 0, 0])
+    assert all(x.shape == (4,) and x.dtype == jnp.float32 for x in s)
+    # the same under jit (fixed sizes: the number of types is static)
+    f = jax.jit(stats_by_type, static_argnums=6)
+    for a, b in zip(f(col, level, reset, up, down, group, len(names)), s, strict=True):
+        np.testing.assert_array_equal(a, b)

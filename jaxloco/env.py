@@ -102,7 +102,12 @@ friction, payload / ``privileged_payload_scale_kg``, push force / ``privileged_p
 
 
 class EnvMetrics(NamedTuple):
-    """What the step reports for logging, each ``()`` per robot."""
+    """What the step reports for logging, each ``()`` per robot.
+
+    ``terrain_level`` is the level the step started on; ``promoted`` / ``demoted`` are 1 where
+    the step ended the episode and the curriculum's verdict was up / down
+    (``curriculum.level_moves``; training logs their share of the resets per terrain type).
+    """
 
     reward_terms: rewards.RewardTerms
     terrain_level: jnp.ndarray
@@ -115,6 +120,8 @@ class EnvMetrics(NamedTuple):
     command_ahead: jnp.ndarray
     command_behind: jnp.ndarray
     heading_error: jnp.ndarray
+    promoted: jnp.ndarray
+    demoted: jnp.ndarray
 
 
 @struct.dataclass
@@ -410,6 +417,8 @@ class LocomotionEnv:
             command_ahead=zero,
             command_behind=zero,
             heading_error=zero,
+            promoted=zero,
+            demoted=zero,
         )
         return EnvState(
             data=data,
@@ -710,6 +719,9 @@ class LocomotionEnv:
         # the probes of the heading habit: is the command within 45 degrees of the robot's +x?
         # how far (rad) is the robot from its target heading (0 without heading commands)?
         ahead, behind = commands.command_direction_flags(b.B_command[:2])
+        # the curriculum's verdict on the episode that ends here (_auto_reset applies it)
+        up, down = curriculum.level_moves(distance, self._commanded_distance(state),
+                                          tile_size=self.grid.tile_size)
         heading_error = (
             jnp.abs(commands.wrap_angle(state.W_command[2] - b.yaw))
             if self.config.commands.heading is not None
@@ -727,7 +739,14 @@ class LocomotionEnv:
             command_ahead=ahead.astype(jnp.float32),
             command_behind=behind.astype(jnp.float32),
             heading_error=heading_error,
+            promoted=(done & up).astype(jnp.float32),
+            demoted=(done & down).astype(jnp.float32),
         )
+
+    def _commanded_distance(self, state: EnvState) -> jnp.ndarray:
+        """``()`` m, the distance the curriculum judges ``state``'s episode against: the commanded
+        speed times the full episode length (legged_gym)."""
+        return jnp.linalg.norm(state.W_command[:2]) * self.config.episode_length_s
 
     # -------------------------------------------------- 5. reset
     def _auto_reset(self, k_episode, k_level, prev: EnvState, nxt: EnvState, done, distance):
@@ -744,13 +763,11 @@ class LocomotionEnv:
           ``nxt`` where not ``done``, else the next episode's first state (same ``reward``,
           flags, metrics and key; ``obs`` still to be computed).
         """
-        cfg = self.config
-        commanded = jnp.linalg.norm(prev.W_command[:2]) * cfg.episode_length_s
         new_level = curriculum.update_levels(
             k_level,
             prev.terrain_level,
             distance,
-            commanded,
+            self._commanded_distance(prev),
             tile_size=self.grid.tile_size,
             num_levels=self._num_levels,
         )

@@ -207,6 +207,13 @@ def test_curriculum_levels_move_both_ways(env, fns, start):
     assert up.size > 0 and down.size > 0
     assert np.all(up == 2)
     assert np.all(down == 0)
+    # the step's metrics carry the verdict, for the robots whose episode ended only
+    first = np.arange(n) < half
+    promoted, demoted = np.asarray(s.metrics.promoted), np.asarray(s.metrics.demoted)
+    done = np.asarray((s.truncation > 0) | (s.termination > 0))
+    np.testing.assert_array_equal(promoted, (done & first).astype(np.float32))
+    np.testing.assert_array_equal(demoted, (done & ~first).astype(np.float32))
+    np.testing.assert_array_equal(s.metrics.terrain_level, 1.0)  # the level the step began on
     # a respawned robot starts a new episode
     assert bool(jnp.all(jnp.where(ended, s.step_count == 0, True)))
 
@@ -316,6 +323,10 @@ def test_the_step_reproduces_its_golden_values(fns, start):
     if os.environ.get("JAXLOCO_WRITE_GOLDEN"):
         np.savez_compressed(os.environ["JAXLOCO_WRITE_GOLDEN"], **got)
     want = np.load(GOLDEN)
+    # the curriculum's verdict metrics came after the golden file (no episode ends in these
+    # three steps: they are 0; test_curriculum_levels_move_both_ways checks them)
+    later = [k for k in got if k.endswith(("/promoted", "/demoted"))]
+    assert all(not got.pop(k).any() for k in later) and len(later) == 6
     assert sorted(want.files) == sorted(got)
     assert np.abs(want["2/qpos"] - want["0/qpos"]).max() > 1e-3  # the robots move
     for name in want.files:

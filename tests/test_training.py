@@ -122,6 +122,81 @@ class ToyEnv:
                         truncation.astype(jnp.float32), metrics)
 
 
+class ToyGrid(NamedTuple):
+    type_names: tuple[str, ...]
+
+
+class CurriculumToyMetrics(NamedTuple):  # ToyMetrics' fields and the curriculum's verdicts
+    reward_terms: ToyTerms
+    terrain_level: jnp.ndarray
+    episode_done: jnp.ndarray
+    tracking_error: jnp.ndarray
+    power: jnp.ndarray
+    promoted: jnp.ndarray
+    demoted: jnp.ndarray
+
+
+@struct.dataclass
+class CurriculumToyState:
+    inner: ToyState
+    terrain_type: jnp.ndarray
+    terrain_level: jnp.ndarray
+    metrics: CurriculumToyMetrics
+
+    obs = property(lambda self: self.inner.obs)
+    reward = property(lambda self: self.inner.reward)
+    termination = property(lambda self: self.inner.termination)
+    truncation = property(lambda self: self.inner.truncation)
+
+
+@dataclasses.dataclass(frozen=True)
+class CurriculumToyEnv:
+    """:class:`ToyEnv` on a pretend grid of 3 columns, two of them ``flat``: each robot on a random
+    column from level 0; at each episode end a robot on ``flat`` is promoted (its level + 1,
+    at most ``num_levels - 1``), one on ``stones`` demoted (at least 0, so it stays at 0)."""
+
+    inner: ToyEnv = ToyEnv()
+    grid: ToyGrid = ToyGrid(("flat", "stones", "flat"))
+    num_levels: int = 3
+
+    def _metrics(self, inner: ToyMetrics, level, up, down) -> CurriculumToyMetrics:
+        return CurriculumToyMetrics(**inner._replace(terrain_level=level)._asdict(),
+                                    promoted=up, demoted=down)
+
+    def reset(self, key):
+        k_type, k_inner = jax.random.split(key)
+        inner = self.inner.reset(k_inner)
+        zero = jnp.float32(0.0)
+        return CurriculumToyState(inner, jax.random.randint(k_type, (), 0, 3), jnp.int32(0),
+                                  self._metrics(inner.metrics, zero, zero, zero))
+
+    def step(self, s: CurriculumToyState, action):
+        inner = self.inner.step(s.inner, action)
+        done = (inner.termination > 0) | (inner.truncation > 0)
+        stones = s.terrain_type == 1
+        up, down = done & ~stones, done & stones
+        level = jnp.clip(s.terrain_level + up.astype(jnp.int32) - down.astype(jnp.int32), 0,
+                         self.num_levels - 1)
+        metrics = self._metrics(inner.metrics, s.terrain_level.astype(jnp.float32),
+                                up.astype(jnp.float32), down.astype(jnp.float32))
+        return CurriculumToyState(inner, s.terrain_type, level, metrics)
+
+
+def _tensorboard_tags(tb_dir: Path) -> set[str]:
+    """The scalar tags in a run's TensorBoard event files (TFRecords of ``Event`` protos)."""
+    from tensorboardX.proto import event_pb2
+
+    tags = set()
+    for path in tb_dir.rglob("events.out.tfevents.*"):
+        data, i = path.read_bytes(), 0
+        while i < len(data):
+            n = int.from_bytes(data[i:i + 8], "little")
+            event = event_pb2.Event.FromString(data[i + 12:i + 12 + n])
+            tags.update(v.tag for v in event.summary.value)
+            i += 12 + n + 4
+    return tags
+
+
 def toy_config(**kw) -> config_lib.TrainConfig:
     base = dict(
         num_envs=8,
@@ -193,6 +268,41 @@ def test_toy_training_improves_reward(tmp_path):
     lines = (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
     assert len(lines) == 30 and json.loads(lines[-1])["iteration"] == 29
     assert result.compile_s > 0 and result.steps_per_s > 0
+
+
+def test_a_run_logs_the_curriculum_per_terrain_type(tmp_path):
+    """metrics.jsonl and TensorBoard get the mean level of each terrain type (the two ``flat``
+    columns pooled) and the share of its resets promoted / demoted."""
+    cfg = toy_config(num_envs=16, iterations=4, checkpoint_every=4)
+    training.train(cfg, tmp_path / "run", progress=False, env=CurriculumToyEnv())
+    rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").open()]
+    assert len(rows) == 4
+    for r in rows:
+        assert not any(k.endswith("/stones_1") or "/flat_" in k for k in r)  # pooled by name
+        for t in ("flat", "stones"):
+            assert 0.0 <= r[f"env/terrain_level/{t}"] <= CurriculumToyEnv.num_levels - 1
+        # every robot's episode ends once per 8-step rollout (8-step episodes, or earlier)
+        assert (r["env/promoted/flat"], r["env/demoted/flat"]) == (1.0, 0.0)
+        assert (r["env/promoted/stones"], r["env/demoted/stones"]) == (0.0, 1.0)
+        assert r["env/terrain_level/stones"] == 0.0  # demoted from 0: it stays there
+        assert r["env/promoted"] + r["env/demoted"] == pytest.approx(1.0)
+    flat = [r["env/terrain_level/flat"] for r in rows]
+    assert flat[0] == 0.0 and flat[-1] > flat[0], flat  # flat climbs while stones stalls
+    tags = _tensorboard_tags(tmp_path / "run" / "tb")
+    assert {"env/terrain_level/flat", "env/terrain_level/stones", "env/promoted/stones",
+            "env/demoted/flat", "env/terrain_level"} <= tags, sorted(tags)
+
+
+def test_types_without_robots_or_resets_are_left_out_of_the_record():
+    # NaN only where a type had no robot (its level) or no reset (its shares): other NaNs stay
+    nan = jnp.float32(jnp.nan)
+    host = _records._host_metrics({
+        "env/terrain_level/a": nan, "env/terrain_level/b": jnp.float32(1.5),
+        "env/promoted/a": nan, "env/demoted": nan, "reward/total": nan,
+        "episode/count": jnp.float32(3.0),
+    })
+    assert set(host) == {"env/terrain_level/b", "reward/total", "episode/count"}
+    assert host["env/terrain_level/b"] == 1.5
 
 
 # --------------------------------------------------------------------------------------------
@@ -450,6 +560,14 @@ def test_smoke_real_env_one_iteration(tmp_path):
     h = result.history[0]
     assert np.isfinite(h["ppo/total_loss"]) and np.isfinite(h["reward/total"])
     assert "reward/stability" in h and "env/terrain_level" in h and "env/power" in h
+    # the mean level of every terrain type with a robot on it, in metrics.jsonl too
+    types = set(np.asarray(result.carry.env_state.terrain_type).tolist())
+    names = cfg.env.terrain.types
+    row = json.loads((tmp_path / "run" / "metrics.jsonl").read_text().splitlines()[0])
+    logged = {k.removeprefix("env/terrain_level/"): v for k, v in row.items()
+              if k.startswith("env/terrain_level/")}
+    assert set(logged) == {names[t] for t in types}, (logged, types)
+    assert all(0.0 <= v <= terrain.TEST.num_levels - 1 for v in logged.values()), logged
     assert checkpoint.checkpoint_manager(tmp_path / "run", read_only=True).latest_step() == 1
     # the checkpoint records the curriculum: each robot's tile as the carry holds it
     saved = checkpoint.read_meta(tmp_path / "run", 1)["curriculum"]

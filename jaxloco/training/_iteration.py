@@ -12,6 +12,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from jaxloco import curriculum
 from jaxloco._static import as_argument, unwrap
 from jaxloco.env import LocomotionEnv
 from jaxloco.ppo import PPO, TrainState, rollout_from_outputs
@@ -256,10 +257,52 @@ def flatten_metrics(metrics: Any, prefix: str = "env") -> dict[str, jnp.ndarray]
     return out
 
 
+def _curriculum_metrics(env, terrain_type, metrics) -> dict[str, jnp.ndarray]:
+    """The curriculum per terrain type, by name: ``env/terrain_level/<type>`` (mean level of the
+    type's robot-steps), ``env/promoted/<type>`` and ``env/demoted/<type>`` (share of the type's
+    resets whose verdict was up / down), and ``env/promoted`` / ``env/demoted`` over all types.
+
+    The columns of one name are pooled (``curriculum.type_groups``); the reduction is
+    ``curriculum.stats_by_type`` over the whole ``[T, B]`` rollout. A type with no robot-step
+    has a NaN level, one with no reset NaN shares (so does the overall share, when no episode
+    ended); the host loop leaves NaN entries out of its records.
+
+    Args:
+      env: the environment; without ``grid.type_names`` (a toy) there is nothing to report.
+      terrain_type: ``[T, B]`` int grid column of each robot-step, or ``None``.
+      metrics: the stacked step metrics, ``[T, B]`` leaves (``terrain_level``; ``episode_done``,
+        ``promoted`` and ``demoted`` for the shares), or ``None``.
+
+    Returns:
+      ``{name: () float32}``; ``{}`` for an environment without terrain types.
+    """
+    names = getattr(getattr(env, "grid", None), "type_names", None)
+    if not names or terrain_type is None or not hasattr(metrics, "terrain_level"):
+        return {}
+    kinds, group = curriculum.type_groups(names)
+    fields = metrics._asdict()
+    moves = all(f in fields for f in ("episode_done", "promoted", "demoted"))
+    zero = jnp.zeros_like(metrics.terrain_level)
+    ended, up, down = ((fields["episode_done"], fields["promoted"], fields["demoted"]) if moves
+                       else (zero, zero, zero))
+    stats = curriculum.stats_by_type(terrain_type, metrics.terrain_level, ended, up, down, group,
+                                     len(kinds))
+    out = {f"env/terrain_level/{k}": stats.level[i] for i, k in enumerate(kinds)}
+    if moves:
+        resets = jnp.sum(ended.astype(jnp.float32))
+        for name, verdict, share in (("promoted", up, stats.promoted),
+                                     ("demoted", down, stats.demoted)):
+            out.update({f"env/{name}/{k}": share[i] for i, k in enumerate(kinds)})
+            moved = jnp.sum((ended * verdict).astype(jnp.float32))
+            out[f"env/{name}"] = jnp.where(resets > 0, moved / jnp.maximum(resets, 1.0), jnp.nan)
+    return out
+
+
 class _Step(NamedTuple):
     """What the rollout scan stacks per step (leaves ``[T, B, ...]`` or ``[T]``)."""
 
     obs: Any
+    terrain_type: Any  # [B] int grid column of each robot (None: an environment without one)
     policy: Any
     reward: jnp.ndarray
     termination: jnp.ndarray
@@ -280,7 +323,8 @@ def _iteration_fn(ppo: PPO, config: TrainConfig):
     steps = config.rollout_steps
 
     def iteration(env, carry: TrainCarry, key: jax.Array):
-        step_batch = jax.vmap(unwrap(env).step)
+        env = unwrap(env)
+        step_batch = jax.vmap(env.step)
         k_rollout, k_update = jax.random.split(key)
         ts = carry.train_state
 
@@ -293,6 +337,7 @@ def _iteration_fn(ppo: PPO, config: TrainConfig):
             ep_length = ep_length + 1
             record = _Step(
                 obs=env_state.obs,
+                terrain_type=getattr(env_state, "terrain_type", None),
                 policy=out,
                 reward=nxt.reward,
                 termination=nxt.termination,
@@ -325,6 +370,8 @@ def _iteration_fn(ppo: PPO, config: TrainConfig):
         metrics["ppo/action_std"] = jnp.mean(jnp.exp(traj.policy.action_log_std))
         metrics["reward/total"] = jnp.mean(traj.reward)
         metrics.update(flatten_metrics(traj.metrics))
+        # per terrain type; env/promoted and env/demoted become shares of the resets
+        metrics.update(_curriculum_metrics(env, traj.terrain_type, traj.metrics))
         metrics["episode/count"] = count
         metrics["episode/return"] = jnp.sum(traj.done_return) / jnp.maximum(count, 1.0)
         metrics["episode/length"] = jnp.sum(traj.done_length) / jnp.maximum(count, 1.0)
@@ -354,7 +401,12 @@ def make_train_iteration(env, ppo: PPO, config: TrainConfig, mesh: Mesh | None =
       The jitted function. ``metrics`` is a dict of ``()`` float32 scalars: ``ppo/<name>`` (every
       :class:`~jaxloco.ppo.PPOMetrics` field and ``ppo/action_std``), ``reward/total`` (mean reward
       per step), ``reward/<term>`` (mean weighted reward terms), ``env/<field>`` (means of the other
-      environment metrics: terrain level, tracking error, power, ...), ``episode/count``,
+      environment metrics: terrain level, tracking error, power, ...), for an environment with a
+      terrain grid ``env/terrain_level/<type>`` (mean level of the robots on each terrain type,
+      the grid's columns of one name pooled), ``env/promoted/<type>`` and ``env/demoted/<type>``
+      (share of the type's resets in this iteration that the curriculum moved up / down) and
+      ``env/promoted`` / ``env/demoted`` (the same over all types; NaN where a type had no robot
+      or no reset, or no episode ended), ``episode/count``,
       ``episode/return`` and ``episode/length`` (means over the episodes completed in this
       iteration; 0 when none), ``episode/done_fraction`` (ended episodes per robot step) and
       ``nonfinite`` (True if the new parameters or the loss are not finite).

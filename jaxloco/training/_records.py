@@ -16,6 +16,12 @@ from jaxloco.rundir import disk_full_error, is_disk_full
 
 __all__: list[str] = []
 
+_LEVEL_BY_TYPE = "env/terrain_level/"
+"""Prefix of the mean terrain level per terrain type (``env/terrain_level/<type>``)."""
+_UNDEFINED_WHEN_EMPTY = (_LEVEL_BY_TYPE, "env/promoted", "env/demoted")
+"""Metrics that are NaN where a terrain type had no robot or no reset in the iteration (or no
+episode ended at all): left out of that iteration's record rather than written as NaN."""
+
 
 class _Logger:
     """metrics.jsonl + TensorBoard, written by process 0 only.
@@ -189,7 +195,9 @@ def _host_metrics(metrics: dict) -> dict[str, float]:
     if host.get("episode/count", 0.0) == 0.0:  # no episode ended: no return to report
         for k in ("episode/return", "episode/length"):
             host.pop(k, None)
-    return host
+    # a terrain type without robots or resets this iteration: no level or share to report
+    return {k: v for k, v in host.items()
+            if not (math.isnan(v) and k.startswith(_UNDEFINED_WHEN_EMPTY))}
 
 
 def _say(lead: bool, text: str) -> None:
@@ -210,7 +218,8 @@ def _summary(config, history, done, n_run, compile_s, sps, saved, run_dir) -> st
 
 class _Progress:
     """A tqdm bar (``bar``), or else (on process 0, ``lead``) a line every ``log_every``
-    iterations: reward per step, mean terrain level, environment steps per second."""
+    iterations: reward per step, mean terrain level (and the lowest terrain type's, where the
+    run logs them), environment steps per second."""
 
     def __init__(self, config, start: int, bar: bool, lead: bool):
         self.config, self.start, self.lead = config, start, lead
@@ -230,11 +239,20 @@ class _Progress:
                                       "reward": f"{host['reward/total']:.4f}"})
             elif self.lead:
                 print(f"it {it}: reward/step {host['reward/total']:.4f}  "
-                      f"level {host.get('env/terrain_level', float('nan')):.2f}  "
-                      f"{sps:,.0f} steps/s", flush=True)
+                      f"level {host.get('env/terrain_level', float('nan')):.2f}"
+                      f"{_lowest_type(host)}  {sps:,.0f} steps/s", flush=True)
         if self.bar is not None:
             self.bar.update(1)
 
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+def _lowest_type(host: dict[str, float]) -> str:
+    """`` (lowest <type> <level>)`` for the progress line, or ``""`` with fewer than two types."""
+    by_type = {k[len(_LEVEL_BY_TYPE):]: v for k, v in host.items() if k.startswith(_LEVEL_BY_TYPE)}
+    if len(by_type) < 2:
+        return ""
+    name = min(by_type, key=by_type.get)
+    return f" (lowest {name} {by_type[name]:.2f})"

@@ -272,7 +272,7 @@ def test_toy_training_improves_reward(tmp_path):
 
 def test_a_run_logs_the_curriculum_per_terrain_type(tmp_path):
     """metrics.jsonl and TensorBoard get the mean level of each terrain type (the two ``flat``
-    columns pooled) and the share of its resets promoted / demoted."""
+    columns pooled) and the share of its resets promoted / demoted; the figure draws them."""
     cfg = toy_config(num_envs=16, iterations=4, checkpoint_every=4)
     training.train(cfg, tmp_path / "run", progress=False, env=CurriculumToyEnv())
     rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").open()]
@@ -291,6 +291,8 @@ def test_a_run_logs_the_curriculum_per_terrain_type(tmp_path):
     tags = _tensorboard_tags(tmp_path / "run" / "tb")
     assert {"env/terrain_level/flat", "env/terrain_level/stones", "env/promoted/stones",
             "env/demoted/flat", "env/terrain_level"} <= tags, sorted(tags)
+    header = (tmp_path / "run" / "learning_curve.png").read_bytes()[:24]
+    assert int.from_bytes(header[16:20], "big") == 4 * 450  # reward, length, level, by type
 
 
 def test_types_without_robots_or_resets_are_left_out_of_the_record():
@@ -608,7 +610,8 @@ def test_init_carry_starts_each_robot_on_its_saved_tile():
 
 def test_the_learning_curve_gains_a_heading_panel_where_the_run_has_heading_errors(tmp_path):
     """One panel per curve, 450 px wide each: the heading error is drawn only where the run
-    logged a non-zero one (heading commands), the terrain level only where it changed."""
+    logged a non-zero one (heading commands), the terrain level only where it changed, the
+    levels per terrain type only where there are two types or more and they changed."""
     def width(rows, name):
         metrics = tmp_path / f"{name}.jsonl"
         metrics.write_text("".join(json.dumps(r) + "\n" for r in rows))
@@ -624,3 +627,12 @@ def test_the_learning_curve_gains_a_heading_panel_where_the_run_has_heading_erro
     turned = width([dict(r, **{"env/heading_error": 1.5 - 0.1 * r["iteration"]}) for r in rows],
                    "heading")
     assert (plain, turned) == (900, 1350)
+    assert width([dict(r, **{"env/terrain_level": 2.0}) for r in rows], "level2") == 900  # still
+    # the levels per terrain type: a panel where there are two types or more whose levels
+    # change; a type missing from a row (no robot on it then) leaves a gap in its line
+    typed = [dict(r, **{"env/terrain_level/flat": 0.5 * r["iteration"]},
+                  **({"env/terrain_level/stones": 1.0} if r["iteration"] != 2 else {}))
+             for r in rows]
+    one = [{k: v for k, v in r.items() if not k.endswith("/stones")} for r in typed]
+    still = [dict(r, **{"env/terrain_level/flat": 1.0}) for r in typed]
+    assert (width(typed, "typed"), width(one, "one"), width(still, "still")) == (1350, 900, 900)

@@ -153,11 +153,28 @@ def _read_metrics(path: Path) -> tuple[list[dict], int]:
     return records, bad
 
 
+def _changes(values) -> bool:
+    """Whether the finite ones of ``values`` (any shape; NaN where a row has none) differ."""
+    finite = np.asarray(values, np.float64)
+    finite = finite[np.isfinite(finite)]
+    return finite.size > 0 and finite.max() > finite.min()
+
+
+def _types_logged(rows: list[dict]) -> list[str]:
+    """The terrain types with an ``env/terrain_level/<type>`` in any row, in first-seen order."""
+    seen = dict.fromkeys(k[len(_LEVEL_BY_TYPE):] for r in rows for k in r
+                         if k.startswith(_LEVEL_BY_TYPE))
+    return list(seen)
+
+
 def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
     """``learning_curve.png`` vs env steps: mean reward per step, mean length of the episodes that
-    ended (steps), the mean terrain level where it changes (a one-level terrain has none), and
-    with heading commands the mean heading error (degrees; about 90 for robots that ignore
-    their target headings, 0 for robots that hold them).
+    ended (steps), the mean terrain level where it changes (a one-level terrain has none), the
+    mean level of each terrain type (one line each, a legend) where the run has more than one
+    type and their levels change, and with heading commands the mean heading error (degrees;
+    about 90 for robots that ignore their target headings, 0 for robots that hold them).
+
+    A row without a type's level (no robot on it in that iteration) leaves a gap in its line.
 
     Builds a ``matplotlib.figure.Figure`` directly: no pyplot, so the caller's backend and
     figures are left alone.
@@ -171,15 +188,26 @@ def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
     panels = [("reward/total", "mean reward per step"),
               ("episode/length", "mean episode length (steps)")]
     levels = [r.get("env/terrain_level", np.nan) for r in rows]
-    if np.nanmax(levels, initial=0.0) != np.nanmin(levels, initial=0.0):
+    if _changes(levels):
         panels.append(("env/terrain_level", "mean terrain level"))
-    if np.nanmax([r.get("env/heading_error", np.nan) for r in rows], initial=0.0) > 0:
+    types = _types_logged(rows)
+    by_type = np.asarray([[r.get(_LEVEL_BY_TYPE + t, np.nan) for t in types] for r in rows],
+                         np.float64).reshape(len(rows), len(types))
+    if len(types) > 1 and _changes(by_type):
+        panels.append((_LEVEL_BY_TYPE, "mean terrain level by type"))
+    heading = np.asarray([r.get("env/heading_error", np.nan) for r in rows], np.float64)
+    if np.any(heading[np.isfinite(heading)] > 0):  # no warning where no row has one (a toy)
         panels.append(("env/heading_error", "mean heading error (deg)"))
     fig = Figure(figsize=(4.5 * len(panels), 3.2), layout="constrained")
     axes = fig.subplots(1, len(panels))
     for ax, (key, label) in zip(axes, panels, strict=True):
-        scale = np.rad2deg(1.0) if key == "env/heading_error" else 1.0
-        ax.plot(x, [r.get(key, np.nan) * scale for r in rows])
+        if key == _LEVEL_BY_TYPE:
+            for i, name in enumerate(types):
+                ax.plot(x, by_type[:, i], label=name)
+            ax.legend(fontsize="small", ncol=2 if len(types) > 5 else 1)
+        else:
+            scale = np.rad2deg(1.0) if key == "env/heading_error" else 1.0
+            ax.plot(x, [r.get(key, np.nan) * scale for r in rows])
         ax.set_ylabel(label)
         ax.set_xlabel("environment steps")
         ax.grid(alpha=0.3)

@@ -10,7 +10,11 @@ and saves its carry with ``jaxloco.checkpoint``.
   with ``reset(key) -> state`` and ``step(state, action) -> state`` for ONE robot, whose state has
   ``obs``, ``reward``, ``termination``, ``truncation`` (``()`` per robot, the step just taken,
   auto-reset inside ``step``) and ``metrics`` (a NamedTuple of ``()`` values, possibly with a
-  nested ``reward_terms`` NamedTuple), such as :class:`jaxloco.env.LocomotionEnv`.
+  nested ``reward_terms`` NamedTuple), such as :class:`jaxloco.env.LocomotionEnv`. An
+  environment with a terrain grid (``grid.type_names``, a ``terrain_type`` in its state, a
+  ``terrain_level`` and ``episode_done`` / ``promoted`` / ``demoted`` in its metrics) also gets
+  the curriculum per terrain type (``env/terrain_level/<type>``, ``env/promoted/<type>``,
+  ``env/demoted/<type>``).
 * :func:`train` is the host loop, a short loop over named steps (``_loop``): prepare (every
   check first), resume or start fresh, compile per stage, iterate (time limit, NaN guard,
   ``metrics.jsonl``, TensorBoard, progress, orbax checkpoints), finish (learning curve, summary).

@@ -16,6 +16,12 @@ from jaxloco.rundir import disk_full_error, is_disk_full
 
 __all__: list[str] = []
 
+_LEVEL_BY_TYPE = "env/terrain_level/"
+"""Prefix of the mean terrain level per terrain type (``env/terrain_level/<type>``)."""
+_UNDEFINED_WHEN_EMPTY = (_LEVEL_BY_TYPE, "env/promoted", "env/demoted")
+"""Metrics that are NaN where a terrain type had no robot or no reset in the iteration (or no
+episode ended at all): left out of that iteration's record rather than written as NaN."""
+
 
 class _Logger:
     """metrics.jsonl + TensorBoard, written by process 0 only.
@@ -147,11 +153,28 @@ def _read_metrics(path: Path) -> tuple[list[dict], int]:
     return records, bad
 
 
+def _changes(values) -> bool:
+    """Whether the finite ones of ``values`` (any shape; NaN where a row has none) differ."""
+    finite = np.asarray(values, np.float64)
+    finite = finite[np.isfinite(finite)]
+    return finite.size > 0 and finite.max() > finite.min()
+
+
+def _types_logged(rows: list[dict]) -> list[str]:
+    """The terrain types with an ``env/terrain_level/<type>`` in any row, in first-seen order."""
+    seen = dict.fromkeys(k[len(_LEVEL_BY_TYPE):] for r in rows for k in r
+                         if k.startswith(_LEVEL_BY_TYPE))
+    return list(seen)
+
+
 def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
     """``learning_curve.png`` vs env steps: mean reward per step, mean length of the episodes that
-    ended (steps), the mean terrain level where it changes (a one-level terrain has none), and
-    with heading commands the mean heading error (degrees; about 90 for robots that ignore
-    their target headings, 0 for robots that hold them).
+    ended (steps), the mean terrain level where it changes (a one-level terrain has none), the
+    mean level of each terrain type (one line each, a legend) where the run has more than one
+    type and their levels change, and with heading commands the mean heading error (degrees;
+    about 90 for robots that ignore their target headings, 0 for robots that hold them).
+
+    A row without a type's level (no robot on it in that iteration) leaves a gap in its line.
 
     Builds a ``matplotlib.figure.Figure`` directly: no pyplot, so the caller's backend and
     figures are left alone.
@@ -165,15 +188,26 @@ def _plot_learning_curve(metrics_path: Path, out: Path) -> None:
     panels = [("reward/total", "mean reward per step"),
               ("episode/length", "mean episode length (steps)")]
     levels = [r.get("env/terrain_level", np.nan) for r in rows]
-    if np.nanmax(levels, initial=0.0) != np.nanmin(levels, initial=0.0):
+    if _changes(levels):
         panels.append(("env/terrain_level", "mean terrain level"))
-    if np.nanmax([r.get("env/heading_error", np.nan) for r in rows], initial=0.0) > 0:
+    types = _types_logged(rows)
+    by_type = np.asarray([[r.get(_LEVEL_BY_TYPE + t, np.nan) for t in types] for r in rows],
+                         np.float64).reshape(len(rows), len(types))
+    if len(types) > 1 and _changes(by_type):
+        panels.append((_LEVEL_BY_TYPE, "mean terrain level by type"))
+    heading = np.asarray([r.get("env/heading_error", np.nan) for r in rows], np.float64)
+    if np.any(heading[np.isfinite(heading)] > 0):  # no warning where no row has one (a toy)
         panels.append(("env/heading_error", "mean heading error (deg)"))
     fig = Figure(figsize=(4.5 * len(panels), 3.2), layout="constrained")
     axes = fig.subplots(1, len(panels))
     for ax, (key, label) in zip(axes, panels, strict=True):
-        scale = np.rad2deg(1.0) if key == "env/heading_error" else 1.0
-        ax.plot(x, [r.get(key, np.nan) * scale for r in rows])
+        if key == _LEVEL_BY_TYPE:
+            for i, name in enumerate(types):
+                ax.plot(x, by_type[:, i], label=name)
+            ax.legend(fontsize="small", ncol=2 if len(types) > 5 else 1)
+        else:
+            scale = np.rad2deg(1.0) if key == "env/heading_error" else 1.0
+            ax.plot(x, [r.get(key, np.nan) * scale for r in rows])
         ax.set_ylabel(label)
         ax.set_xlabel("environment steps")
         ax.grid(alpha=0.3)
@@ -189,7 +223,9 @@ def _host_metrics(metrics: dict) -> dict[str, float]:
     if host.get("episode/count", 0.0) == 0.0:  # no episode ended: no return to report
         for k in ("episode/return", "episode/length"):
             host.pop(k, None)
-    return host
+    # a terrain type without robots or resets this iteration: no level or share to report
+    return {k: v for k, v in host.items()
+            if not (math.isnan(v) and k.startswith(_UNDEFINED_WHEN_EMPTY))}
 
 
 def _say(lead: bool, text: str) -> None:
@@ -210,7 +246,8 @@ def _summary(config, history, done, n_run, compile_s, sps, saved, run_dir) -> st
 
 class _Progress:
     """A tqdm bar (``bar``), or else (on process 0, ``lead``) a line every ``log_every``
-    iterations: reward per step, mean terrain level, environment steps per second."""
+    iterations: reward per step, mean terrain level (and the lowest terrain type's, where the
+    run logs them), environment steps per second."""
 
     def __init__(self, config, start: int, bar: bool, lead: bool):
         self.config, self.start, self.lead = config, start, lead
@@ -230,11 +267,20 @@ class _Progress:
                                       "reward": f"{host['reward/total']:.4f}"})
             elif self.lead:
                 print(f"it {it}: reward/step {host['reward/total']:.4f}  "
-                      f"level {host.get('env/terrain_level', float('nan')):.2f}  "
-                      f"{sps:,.0f} steps/s", flush=True)
+                      f"level {host.get('env/terrain_level', float('nan')):.2f}"
+                      f"{_lowest_type(host)}  {sps:,.0f} steps/s", flush=True)
         if self.bar is not None:
             self.bar.update(1)
 
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+def _lowest_type(host: dict[str, float]) -> str:
+    """`` (lowest <type> <level>)`` for the progress line, or ``""`` with fewer than two types."""
+    by_type = {k[len(_LEVEL_BY_TYPE):]: v for k, v in host.items() if k.startswith(_LEVEL_BY_TYPE)}
+    if len(by_type) < 2:
+        return ""
+    name = min(by_type, key=by_type.get)
+    return f" (lowest {name} {by_type[name]:.2f})"

@@ -1,5 +1,5 @@
-"""A run directory's two guards: one training process at a time, and a clear stop when the disk
-fills.
+"""A run directory's guards: one training process at a time, a clear stop when the disk fills,
+and a clean stop when the process is asked to end.
 
 **The lock.** :func:`hold` takes ``<run_dir>/.lock`` for the lifetime of a training run: an
 exclusive ``flock`` on an open file, which the operating system releases on any exit of the
@@ -18,6 +18,13 @@ errors of orbax's and TensorStore's writers, also when chained; not XLA's out-of
 :class:`DiskFullError` is the one-line error the training loop raises instead, naming what
 failed, the newest good checkpoint and the command that resumes the run.
 
+**A stop signal.** A cluster scheduler, ``docker stop`` or ``timeout`` sends SIGTERM, a user
+presses Ctrl-C (SIGINT). While :func:`stop_signals` is held, the first such signal only sets
+:attr:`StopRequest.signum` and says so in one line: the training loop finishes the iteration under
+way, writes a checkpoint, prints the command that resumes the run and exits with status
+``128 + signum`` (143 for SIGTERM, 130 for SIGINT), as a shell reports a process ended by that
+signal. A second signal ends the process at once, with the handler that was there before.
+
     with hold("runs/mine", "training"):
         ...  # train
     holder("runs/mine")  # None, or Holder(pid=..., host=..., started=..., command=...)
@@ -31,8 +38,10 @@ import json
 import logging
 import os
 import shlex
+import signal
 import socket
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -41,8 +50,9 @@ from typing import NamedTuple
 from jaxloco import _logs
 from jaxloco.config import ConfigError
 
-__all__ = ["LOCK_NAME", "DiskFullError", "Holder", "RunBusyError", "disk_full_error", "hold",
-           "holder", "is_disk_full", "quiet_disk_full_logs"]
+__all__ = ["LOCK_NAME", "DiskFullError", "Holder", "RunBusyError", "StopRequest",
+           "disk_full_error", "hold", "holder", "is_disk_full", "quiet_disk_full_logs",
+           "resume_command", "stop_signals"]
 
 LOCK_NAME = ".lock"
 """The lock file's name inside a run directory."""
@@ -263,7 +273,7 @@ def disk_full_error(what: str, run_dir: str | Path, last_good: int | None) -> Di
         then = "no checkpoint was written yet; free space and start the run again"
     else:
         then = (f"the last good checkpoint is {last_good}; free space, then resume: "
-                f"python examples/train.py --run-dir {shlex.quote(str(run_dir))} --resume")
+                f"{resume_command(run_dir)}")
     return DiskFullError(f"the disk is full: {what} in {run_dir} failed; {then}")
 
 
@@ -286,3 +296,72 @@ def quiet_disk_full_logs():
                 "cannot schedule new futures after shutdown" in low)
 
     return _logs.dropping(about_a_full_disk)
+
+
+def resume_command(run_dir: str | Path) -> str:
+    """The command that continues the run in ``run_dir`` (for the one-line messages).
+
+    Args:
+      run_dir: the run directory.
+
+    Returns:
+      ``python examples/train.py --run-dir RUN_DIR --resume`` with ``RUN_DIR`` shell-quoted.
+    """
+    return f"python examples/train.py --run-dir {shlex.quote(str(run_dir))} --resume"
+
+
+class StopRequest:
+    """What :func:`stop_signals` records: ``signum`` is ``None`` until a stop signal arrives,
+    then its number (``signal.SIGTERM`` or ``signal.SIGINT``)."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    @property
+    def name(self) -> str:
+        """The signal's name (``"SIGTERM"``), or ``""`` before one arrived."""
+        return signal.Signals(self.signum).name if self.signum is not None else ""
+
+
+@contextlib.contextmanager
+def stop_signals(signals: tuple[int, ...] = (signal.SIGTERM, signal.SIGINT)
+                 ) -> Iterator[StopRequest]:
+    """Turn the first stop signal into a request the caller acts on between steps.
+
+    The first of ``signals`` sets the request's ``signum`` and prints one line on stderr; the
+    second (any of them) puts the previous handlers back and raises that signal again, which
+    ends the process at once (SIGTERM's default) or raises ``KeyboardInterrupt`` (SIGINT's).
+    The previous handlers are restored on exit. Off the main thread, where Python cannot
+    install handlers, nothing is installed and the request never fires.
+
+    Args:
+      signals: the signal numbers to catch.
+
+    Yields:
+      The :class:`StopRequest` to poll.
+    """
+    request = StopRequest()
+    if threading.current_thread() is not threading.main_thread():
+        yield request
+        return
+    previous = {s: signal.getsignal(s) for s in signals}
+
+    def restore() -> None:
+        for s, handler in previous.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+
+    def on_signal(signum, frame) -> None:
+        if request.signum is not None:  # the second: at once
+            restore()
+            signal.raise_signal(signum)
+            return
+        request.signum = signum
+        print(f"{signal.Signals(signum).name}: finishing this iteration, then a checkpoint and "
+              f"exit (send it again to stop at once)", file=sys.stderr, flush=True)
+
+    for s in signals:
+        signal.signal(s, on_signal)
+    try:
+        yield request
+    finally:
+        restore()

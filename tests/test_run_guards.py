@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -274,3 +275,96 @@ def test_a_real_small_filesystem_that_fills_gives_one_line(tmp_path):
             assert f"the last good checkpoint is {steps[-1]}" in err[0]
     finally:
         subprocess.run(["umount", str(small)], capture_output=True)
+
+
+# --------------------------------------------------------------------------------------------
+# Stop signals (a scheduler's SIGTERM, Ctrl-C)
+# --------------------------------------------------------------------------------------------
+
+
+def _wait_for(predicate, timeout_s: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.05)
+
+
+def _metrics_rows(run_dir: Path) -> int:
+    path = run_dir / "metrics.jsonl"
+    return len(path.read_text().splitlines()) if path.exists() else 0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_signal_finishes_the_iteration_checkpoints_and_exits_128_plus_it(tmp_path, sig):
+    # law: on SIGTERM / SIGINT a run ends after the iteration under way with a checkpoint of
+    # exactly the iterations done, one line naming the resume command, exit status 128 + N; the
+    # resume continues from that checkpoint.
+    run_dir = tmp_path / "run"
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(ROOT / "tests")!r})
+        from test_training import ToyEnv, toy_config
+        from jaxloco import training
+        r = training.train(toy_config(iterations=100000, checkpoint_every=100000),
+                           {str(run_dir)!r}, progress=False, env=ToyEnv())
+        sys.exit(128 + r.signal if r.signal is not None else 0)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    try:
+        _wait_for(lambda: _metrics_rows(run_dir) >= 3 or proc.poll() is not None)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + sig, err[-2000:]
+    name = signal.Signals(sig).name
+    assert f"{name}: finishing this iteration" in err
+    done = _metrics_rows(run_dir)
+    steps = checkpoint.checkpoint_steps(run_dir)
+    assert steps == [done], (steps, done)  # the checkpoint holds every iteration logged
+    lines = [ln for ln in out.splitlines() if ln.startswith(f"{name}: stopped")]
+    assert len(lines) == 1, out[-2000:]
+    assert f"checkpoint {done} written; resume: python examples/train.py --run-dir" in lines[0]
+    again = training.train(toy_config(iterations=done + 2, checkpoint_every=100000), run_dir,
+                           resume=True, progress=False, env=ToyEnv())
+    assert again.iterations == done + 2 and len(again.history) == 2 and again.signal is None
+
+
+def test_a_second_stop_signal_ends_the_process_at_once(tmp_path):
+    # law: the first SIGTERM only sets the request; the second restores the default action and
+    # the process ends by that signal, without waiting for the work under way.
+    code = textwrap.dedent("""
+        import sys, time
+        from jaxloco import rundir
+        with rundir.stop_signals() as stop:
+            print("ready", flush=True)
+            while stop.signum is None:
+                time.sleep(0.01)
+            print("requested", stop.name, flush=True)
+            time.sleep(120)  # the long work a second signal must not wait for
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        proc.send_signal(signal.SIGTERM)
+        assert proc.stdout.readline().strip() == "requested SIGTERM"
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=30)
+        assert time.monotonic() - t0 < 10
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGTERM
+
+
+def test_the_stop_request_restores_the_previous_handlers():
+    before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    with rundir.stop_signals() as stop:
+        assert stop.signum is None and stop.name == ""
+        assert signal.getsignal(signal.SIGTERM) is not before[0]
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before

@@ -93,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     Returns:
       The exit status: 0 done, 1 stopped by the NaN guard, 2 a bad argument, config or
       checkpoint, a run directory another process trains, or a full disk (one line on
-      stderr).
+      stderr), ``128 + N`` stopped by signal ``N`` (SIGTERM 143, SIGINT 130) after a
+      checkpoint.
     """
     args, fields = parse_args(argv)
     if args.help:
@@ -119,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
             rundir.DiskFullError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    if result.signal is not None:
+        return 128 + result.signal
     return 1 if result.stopped and result.stopped.startswith("NaN") else 0
 
 

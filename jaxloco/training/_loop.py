@@ -71,6 +71,8 @@ class TrainResult(NamedTuple):
       compile_s: seconds spent compiling the iteration (all stages).
       steps_per_s: environment steps per second over this call's iterations, compile excluded.
       last_checkpoint: step of the newest checkpoint on disk (``None`` if none).
+      signal: the number of the stop signal (SIGTERM, SIGINT) that ended the run early, after a
+        checkpoint (``None`` if none did); ``jaxloco-train`` exits with ``128 + signal``.
     """
 
     carry: TrainCarry
@@ -80,6 +82,7 @@ class TrainResult(NamedTuple):
     compile_s: float
     steps_per_s: float
     last_checkpoint: int | None
+    signal: int | None = None
 
 
 def train(
@@ -189,24 +192,25 @@ def _train_held(config: TrainConfig, run_dir: Path, resume: bool, resume_from: i
                                              steps[-1] if steps else None) from None
             raise
     checkpoints, compiled = _Checkpoints(run), _Compiled(run)
-    if start < config.iterations:  # compile before the progress bar starts its clock
-        compiled(_stage_of(config, start), carry)
-    logger = _Logger(run_dir, start, run.lead, last_good=lambda: checkpoints.saved)
-    bar = _Progress(config, start, progress and run.lead, run.lead)
-    try:
-        loop = _iterate(run, carry, start, compiled, checkpoints, logger, bar, wall0,
-                        time_limit_s)
-    except BaseException:
+    with rundir.stop_signals() as stop:
+        if start < config.iterations:  # compile before the progress bar starts its clock
+            compiled(_stage_of(config, start), carry)
+        logger = _Logger(run_dir, start, run.lead, last_good=lambda: checkpoints.saved)
+        bar = _Progress(config, start, progress and run.lead, run.lead)
+        try:
+            loop = _iterate(run, carry, start, compiled, checkpoints, logger, bar, wall0,
+                            time_limit_s, stop)
+        except BaseException:
+            bar.close()
+            logger.close(quiet=True)  # the first error is the one to report
+            raise
         bar.close()
-        logger.close(quiet=True)  # the first error is the one to report
-        raise
-    bar.close()
-    logger.close()
-    return _finish(run, loop, start, compiled.seconds, checkpoints.saved)
+        logger.close()
+        return _finish(run, loop, start, compiled.seconds, checkpoints.saved, stop.signum)
 
 
 def _finish(run: _Run, loop: _Loop, start: int, compile_s: float,
-            saved: int | None) -> TrainResult:
+            saved: int | None, signum: int | None = None) -> TrainResult:
     """The learning curve, the summary line, and the :class:`TrainResult`."""
     config = run.config
     n_run = loop.done - start
@@ -218,7 +222,8 @@ def _finish(run: _Run, loop: _Loop, start: int, compile_s: float,
         _say(run.lead, loop.stopped)
     _say(run.lead, _summary(config, loop.history, loop.done, n_run, compile_s, sps, saved,
                             run.run_dir))
-    return TrainResult(loop.carry, loop.done, loop.stopped, loop.history, compile_s, sps, saved)
+    return TrainResult(loop.carry, loop.done, loop.stopped, loop.history, compile_s, sps, saved,
+                       signum if loop.stopped and loop.stopped.startswith("SIG") else None)
 
 
 class _Run(NamedTuple):
@@ -403,14 +408,19 @@ class _Loop(NamedTuple):
 
 def _iterate(run: _Run, carry: TrainCarry, start: int, compiled: _Compiled,
              checkpoints: _Checkpoints, logger: _Logger, progress: _Progress, wall0: float,
-             time_limit_s: float | None) -> _Loop:
+             time_limit_s: float | None, stop: rundir.StopRequest | None = None) -> _Loop:
     """Iterations ``start .. config.iterations``: stops once ``time_limit_s`` since ``wall0`` has
-    passed (checkpointed) or at the first non-finite iteration (the NaN guard: that iteration is
-    not used, the carry before it is checkpointed)."""
+    passed or a stop signal came (both checkpointed), or at the first non-finite iteration (the
+    NaN guard: that iteration is not used, the carry before it is checkpointed)."""
     config, lead = run.config, run.lead
     history: list[dict[str, float]] = []
     run_s, stopped, done = 0.0, None, start
     for it in range(start, config.iterations):
+        if stop is not None and stop.signum is not None:
+            checkpoints.save(it, carry)
+            stopped = (f"{stop.name}: stopped after {it} iterations, checkpoint "
+                       f"{checkpoints.saved} written; resume: {rundir.resume_command(run.run_dir)}")
+            break
         if time_limit_s is not None and time.perf_counter() - wall0 > time_limit_s:
             checkpoints.save(it, carry)
             stopped = (f"time limit: stopped after {it} iterations ({time_limit_s:.0f} s); "

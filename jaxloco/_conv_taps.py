@@ -61,12 +61,14 @@ class _Geometry:
         return isinstance(other, _Geometry) and other.key == self.key
 
 
-def _compiler_params():
+def _compiler_params(acc_elements: int):
+    """Triton's launch settings: 8 warps where a program's float32 accumulator holds 16 K
+    elements or more (64 KB: 128 registers a thread at 4 warps), else 4."""
     if jax.default_backend() != "gpu":
         return None
     from jax.experimental.pallas import triton as plt
 
-    return plt.CompilerParams(num_warps=4, num_stages=1)
+    return plt.CompilerParams(num_warps=8 if acc_elements >= 16384 else 4, num_stages=1)
 
 
 def _interpret() -> bool:
@@ -96,7 +98,7 @@ def _taps(x_flat: jax.Array, w: jax.Array, offsets: tuple[int, ...], r_in: int,
         out_shape=jax.ShapeDtypeStruct((n * r_out, cout), x_flat.dtype),
         grid=(n,),
         interpret=_interpret(),
-        compiler_params=_compiler_params(),
+        compiler_params=_compiler_params(r_out * cout),
         name="conv_taps",
     )(x_flat, w)
 
@@ -133,7 +135,7 @@ def _taps_wgrad(x_flat: jax.Array, dy_flat: jax.Array, kh: int, kw: int, wp: int
         out_shape=jax.ShapeDtypeStruct((nblk * kh * kw * cin, cout), jnp.float32),
         grid=(kh, nblk),
         interpret=_interpret(),
-        compiler_params=_compiler_params(),
+        compiler_params=_compiler_params(kw * cin * cout),
         name="conv_taps_wgrad",
     )(x_flat, dy_flat)
     return parts.reshape(nblk, kh * kw, cin, cout).sum(axis=0)

@@ -295,6 +295,55 @@ def test_a_run_logs_the_curriculum_per_terrain_type(tmp_path):
     assert int.from_bytes(header[16:20], "big") == 4 * 450  # reward, length, level, by type
 
 
+def test_wandb_logs_the_scalars_of_metrics_jsonl_and_the_learning_curve(tmp_path, monkeypatch):
+    # law: with loggers ("tensorboard", "wandb") W&B receives, at step = iteration, exactly the
+    # finite scalars each metrics.jsonl row holds (and TensorBoard still writes); the run ends
+    # with the learning-curve image; a resume reuses the run's W&B id. Offline: no account.
+    wandb = pytest.importorskip("wandb")
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    logged: list[tuple[int | None, dict]] = []
+    real_init = wandb.init
+
+    def spying_init(*args, **kwargs):
+        run = real_init(*args, **kwargs)
+        real_log = run.log
+
+        def log(data, step=None, **kw):
+            logged.append((step, dict(data)))
+            return real_log(data, step=step, **kw)
+
+        monkeypatch.setattr(run, "log", log)
+        return run
+
+    monkeypatch.setattr(wandb, "init", spying_init)
+    run_dir = tmp_path / "run"
+    cfg = toy_config(iterations=3, loggers=("tensorboard", "wandb"))
+    training.train(cfg, run_dir, progress=False, env=ToyEnv())
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    scalars = [(step, d) for step, d in logged if "learning_curve" not in d]
+    assert [step for step, _ in scalars] == [r["iteration"] for r in rows] == [0, 1, 2]
+    for (_, got), row in zip(scalars, rows, strict=True):
+        want = {k: v for k, v in row.items() if k not in ("iteration", "env_steps")
+                and isinstance(v, float) and np.isfinite(v)}
+        assert got.pop("env_steps") == row["env_steps"]
+        assert got == want
+    assert any("learning_curve" in d for _, d in logged)
+    assert list((run_dir / "tb").iterdir())  # TensorBoard beside it
+    run_id = (run_dir / "wandb_id").read_text().strip()
+    files = list((run_dir / "wandb").glob(f"offline-run-*-{run_id}/run-{run_id}.wandb"))
+    assert files and b"reward/total" in files[0].read_bytes()
+    training.train(dataclasses.replace(cfg, iterations=4), run_dir, resume=True, progress=False,
+                   env=ToyEnv())
+    assert (run_dir / "wandb_id").read_text().strip() == run_id
+    assert [step for step, d in logged if "learning_curve" not in d][-1] == 3
+
+
+def test_unknown_loggers_name_the_argument():
+    with pytest.raises(ValueError, match=r"argument 'loggers'.*\('tensorboard', 'wandb'\)"):
+        toy_config(loggers=("mlflow",))
+
+
 def test_types_without_robots_or_resets_are_left_out_of_the_record():
     # NaN only where a type had no robot (its level) or no reset (its shares): other NaNs stay
     nan = jnp.float32(jnp.nan)

@@ -56,12 +56,13 @@ from jaxloco.config._robot import (
     RobotConfig,
     TerrainCollision,
 )
-from jaxloco.config._train import PRESETS, TrainConfig
+from jaxloco.config._train import LOGGERS, PRESETS, TrainConfig
 
 __all__ = [
     # the run
     "TrainConfig",
     "PRESETS",
+    "LOGGERS",
     # the environment
     "EnvConfig",
     "ObsScales",

@@ -14,7 +14,10 @@ from jaxloco import terrain as terrain_lib
 from jaxloco.config._env import EnvConfig
 from jaxloco.config._learning import ENTROPY_COEF_BY_STAGE, NetworkConfig, PPOConfig
 
-__all__ = ["TrainConfig", "PRESETS"]
+__all__ = ["TrainConfig", "PRESETS", "LOGGERS"]
+
+LOGGERS: tuple[str, ...] = ("tensorboard", "wandb")
+"""The logger names ``TrainConfig.loggers`` accepts."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,6 +50,11 @@ class TrainConfig:
         that fall within a few steps of each other (all of them, early in training) start their
         next episodes together again; their commands still resample apart, each on a clock with
         a random phase (``EnvState.resample_phase``).
+      loggers: where the metrics go besides ``metrics.jsonl``: ``"tensorboard"`` (``tb/``) and
+        ``"wandb"`` (Weights & Biases: the same scalars every iteration, the learning-curve
+        figure at the end; project ``wandb_project``, the run's id kept in ``RUN/wandb_id`` so a
+        resume continues the same W&B run; ``WANDB_MODE=offline`` works without an account).
+      wandb_project: the W&B project of ``"wandb"``.
     """
 
     num_envs: int = 4096
@@ -64,6 +72,8 @@ class TrainConfig:
     log_every: int = 1
     randomize_from_stage: int = 2
     random_episode_start: bool = True
+    loggers: tuple[str, ...] = ("tensorboard",)
+    wandb_project: str = "jaxloco"
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "rollout_steps", "iterations", "checkpoint_every",
@@ -73,6 +83,12 @@ class TrainConfig:
                 raise ValueError(
                     f"TrainConfig: argument '{name}' must be an int > 0; got {value!r}"
                 )
+        unknown = [name for name in self.loggers if name not in LOGGERS]
+        if unknown or not isinstance(self.loggers, tuple):
+            raise ValueError(
+                f"TrainConfig: argument 'loggers' must be a tuple of names from {LOGGERS}; "
+                f"got {self.loggers!r}"
+            )
         if self.randomize_from_stage not in (1, 2):
             raise ValueError(
                 f"TrainConfig: argument 'randomize_from_stage' must be 1 or 2; "

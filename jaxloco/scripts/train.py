@@ -25,6 +25,7 @@ same command on every host with ``--distributed`` (and, outside a cluster JAX de
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -54,6 +55,9 @@ def run_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field by dotted name, e.g. env.terrain=TEST "
                         "(repeatable; applied after the flags)")
+    p.add_argument("--logger", action="append", choices=config_lib.LOGGERS, default=None,
+                   help="also log to this (repeatable): wandb = Weights & Biases beside "
+                        "TensorBoard (loggers)")
     p.add_argument("--no-progress", action="store_true", help="print lines, no progress bar")
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                    help="stop (checkpointed, resumable) once this much wall time has passed")
@@ -81,6 +85,9 @@ def build_config(args: argparse.Namespace, fields: list[str]) -> config_lib.Trai
     short = [f"--{field}={getattr(args, name)}" for name, field in SHORTHANDS.items()
              if getattr(args, name) is not None]
     config = cli.parse_cli(fields + short, config, prog="train.py")
+    if args.logger:  # beside the config's own (TensorBoard by default)
+        loggers = tuple(dict.fromkeys((*config.loggers, *args.logger)))
+        config = dataclasses.replace(config, loggers=loggers)
     return cli.apply_overrides(config, args.overrides)
 
 

@@ -195,7 +195,8 @@ def _train_held(config: TrainConfig, run_dir: Path, resume: bool, resume_from: i
     with rundir.stop_signals() as stop:
         if start < config.iterations:  # compile before the progress bar starts its clock
             compiled(_stage_of(config, start), carry)
-        logger = _Logger(run_dir, start, run.lead, last_good=lambda: checkpoints.saved)
+        logger = _Logger(run_dir, start, run.lead, last_good=lambda: checkpoints.saved,
+                         config=config)
         bar = _Progress(config, start, progress and run.lead, run.lead)
         try:
             loop = _iterate(run, carry, start, compiled, checkpoints, logger, bar, wall0,

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import secrets
 import threading
 from pathlib import Path
 
@@ -24,20 +25,23 @@ episode ended at all): left out of that iteration's record rather than written a
 
 
 class _Logger:
-    """metrics.jsonl + TensorBoard, written by process 0 only.
+    """metrics.jsonl + TensorBoard (+ Weights & Biases with ``"wandb"`` in ``loggers``), written
+    by process 0 only.
 
     A write that fails for want of space raises :class:`~jaxloco.rundir.DiskFullError` (from
     :meth:`write`, or from :meth:`close` for TensorBoard's own writer thread, whose failure is
     recorded here instead of printed as that thread's traceback).
     """
 
-    def __init__(self, run_dir: Path, start: int, enabled: bool, last_good=lambda: None):
+    def __init__(self, run_dir: Path, start: int, enabled: bool, last_good=lambda: None,
+                 config=None):
         self.enabled = enabled
         self.run_dir = run_dir
         self.path = run_dir / "metrics.jsonl"
         self.last_good = last_good  # () -> the newest checkpoint on disk, for the messages
         self.tb = None
         self.tb_failed: BaseException | None = None
+        self.wandb = None
         if not enabled:
             return
         try:
@@ -45,6 +49,11 @@ class _Logger:
         except OSError as e:
             self._raise_if_full(e, "rewriting metrics.jsonl")
             raise
+        loggers = ("tensorboard",) if config is None else config.loggers
+        if "wandb" in loggers:
+            self.wandb = _WandB(run_dir, config)
+        if "tensorboard" not in loggers:
+            return
         from tensorboardX import SummaryWriter
 
         try:
@@ -93,13 +102,21 @@ class _Logger:
             self._raise_if_full(e, "writing metrics.jsonl")
             raise
         step = record["env_steps"]
-        for k, v in record.items():
-            if k not in ("iteration", "env_steps") and isinstance(v, float) and math.isfinite(v):
+        scalars = {k: v for k, v in record.items() if k not in ("iteration", "env_steps")
+                   and isinstance(v, float) and math.isfinite(v)}
+        if self.tb is not None:
+            for k, v in scalars.items():
                 self.tb.add_scalar(k, v, step)
+        if self.wandb is not None:
+            self.wandb.log(record["iteration"], step, scalars)
 
     def close(self, quiet: bool = False) -> None:
-        """Flush and close TensorBoard's writer; ``quiet``: while another error is on its way
-        out, swallow this one's (the first error is the one to report)."""
+        """Flush and close TensorBoard's writer (and finish the W&B run, with the learning
+        curve); ``quiet``: while another error is on its way out, swallow this one's (the
+        first error is the one to report)."""
+        if self.wandb is not None:
+            wb, self.wandb = self.wandb, None
+            wb.finish(self.path, quiet)
         if self.tb is None:
             return
         tb, self.tb = self.tb, None
@@ -116,6 +133,48 @@ class _Logger:
                 threading.excepthook = self._hook
         if self.tb_failed is not None and not quiet:
             self._raise_if_full(self.tb_failed, "writing TensorBoard events (tb/)")
+
+
+class _WandB:
+    """One Weights & Biases run per run directory: its id is kept in ``RUN/wandb_id``, so a
+    resumed run logs into the same W&B run (``resume="allow"``); its files go under
+    ``RUN/wandb/``. ``WANDB_MODE`` (``offline``, ``disabled``) and the other ``WANDB_*``
+    variables apply as usual."""
+
+    def __init__(self, run_dir: Path, config):
+        try:
+            import wandb
+        except ModuleNotFoundError:
+            raise ModuleNotFoundError(
+                "loggers 'wandb' needs Weights & Biases: pip install 'jaxloco[wandb]'"
+            ) from None
+        from jaxloco.config import config_to_dict
+
+        self.module = wandb
+        id_path = run_dir / "wandb_id"
+        run_id = id_path.read_text().strip() if id_path.exists() else secrets.token_hex(4)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        id_path.write_text(run_id + "\n")
+        self.run = wandb.init(project=config.wandb_project, name=run_dir.name, id=run_id,
+                              resume="allow", dir=str(run_dir), config=config_to_dict(config))
+
+    def log(self, iteration: int, env_steps: int, scalars: dict[str, float]) -> None:
+        """One iteration's scalars at W&B step ``iteration`` (``env_steps`` logged beside)."""
+        self.run.log({**scalars, "env_steps": env_steps}, step=iteration)
+
+    def finish(self, metrics_path: Path, quiet: bool) -> None:
+        """The learning-curve figure as ``learning_curve`` (an image, unless ``quiet``: the run
+        is ending on an error), then close the run."""
+        try:
+            if quiet:
+                return
+            if metrics_path.exists():
+                figure = metrics_path.with_name("learning_curve.png")
+                _plot_learning_curve(metrics_path, figure)
+                if figure.exists():
+                    self.run.log({"learning_curve": self.module.Image(str(figure))})
+        finally:
+            self.run.finish()
 
 
 def _abandon(tb) -> None:

@@ -79,6 +79,9 @@ __all__ = [
     "PPO",
     "make_ppo",
     "gae",
+    "Batch",
+    "LossAux",
+    "ppo_loss",
     "surrogate_loss",
     "value_loss",
     "adaptive_learning_rate",
@@ -378,7 +381,19 @@ def explained_variance(prediction: jnp.ndarray, target: jnp.ndarray) -> jnp.ndar
 # --------------------------------------------------------------------------------------------
 
 
-class _Batch(NamedTuple):
+class Batch(NamedTuple):
+    """The samples one loss evaluation reads: a rollout's ``[T, B]`` flattened to ``[N]``
+    (``N`` = the minibatch), with the GAE targets. Every field ``[N, ...]``.
+
+    Attributes:
+      obs: the observations, normalised as the network reads them.
+      action, action_mean, action_log_std: ``[N, A]`` the action taken and the behaviour policy.
+      log_prob: ``[N]`` the behaviour log density of ``action``.
+      value: ``[N]`` ``V(o)`` at collection (the value clip's centre).
+      advantage: ``[N]`` GAE advantages (normalised as ``advantage_normalization`` says).
+      returns: ``[N]`` GAE return targets.
+    """
+
     obs: Any
     action: jnp.ndarray
     log_prob: jnp.ndarray
@@ -389,12 +404,65 @@ class _Batch(NamedTuple):
     returns: jnp.ndarray
 
 
-class _LossAux(NamedTuple):
+class LossAux(NamedTuple):
+    """The terms of :func:`ppo_loss` (scalars).
+
+    Attributes:
+      policy_loss: the clipped surrogate (:func:`surrogate_loss`).
+      value_loss: the (clipped) value loss (:func:`value_loss`).
+      entropy: mean policy entropy, nats.
+      kl: mean ``KL(behaviour || current)`` (no gradient flows through it).
+      clip_fraction: share of samples with ``|ratio - 1| > clip_param``.
+    """
+
     policy_loss: jnp.ndarray
     value_loss: jnp.ndarray
     entropy: jnp.ndarray
     kl: jnp.ndarray
     clip_fraction: jnp.ndarray
+
+
+def ppo_loss(apply: Callable, params: Params, batch: Batch,
+             config: PPOConfig | None = None) -> tuple[jnp.ndarray, LossAux]:
+    """PPO's loss on one batch (rsl_rl's): ``surrogate + value_coef * value_loss -
+    entropy_coef * entropy``.
+
+    Args:
+      apply: ``apply(params, obs) -> (action_mean [N, A], log_std [N, A], value [N])``, e.g.
+        ``make_actor_critic(...).apply``.
+      params: the network's parameters (what the gradient is taken with respect to).
+      batch: the samples (:class:`Batch`).
+      config: ``clip_param``, ``clip_value_loss``, ``value_coef``, ``entropy_coef`` (default
+        :class:`PPOConfig`).
+
+    Returns:
+      ``(loss, LossAux)``: the scalar to minimise and its terms.
+
+    Example (one sample, the current policy the behaviour policy, advantage 1, value on
+    target): ratio 1, so the surrogate is ``-A = -1``; the value loss 0; the entropy of a unit
+    Gaussian in one dimension ``0.5 log(2 pi e) = 1.419``, so the loss is ``-1 - 0.005 x
+    1.419``::
+
+      >>> apply = lambda p, obs: (jnp.zeros((1, 1)), jnp.zeros((1, 1)), jnp.zeros(1))
+      >>> one, zero = jnp.ones(1), jnp.zeros(1)
+      >>> b = Batch(None, jnp.zeros((1, 1)), gaussian_log_prob(jnp.zeros((1, 1)),
+      ...           jnp.zeros((1, 1)), jnp.zeros((1, 1))), jnp.zeros((1, 1)), jnp.zeros((1, 1)),
+      ...           zero, one, zero)
+      >>> loss, aux = ppo_loss(apply, None, b)
+      >>> round(float(loss), 4), float(aux.policy_loss), float(aux.value_loss)
+      (-1.0071, -1.0, 0.0)
+    """
+    cfg = PPOConfig() if config is None else config
+    mean, log_std, value = apply(params, batch.obs)
+    log_prob = gaussian_log_prob(mean, log_std, batch.action)
+    pg_loss, clip_fraction = surrogate_loss(log_prob, batch.log_prob, batch.advantage,
+                                            cfg.clip_param)
+    v_loss = value_loss(value, batch.value, batch.returns, cfg.clip_param, cfg.clip_value_loss)
+    entropy = jnp.mean(gaussian_entropy(log_std))
+    loss = pg_loss + cfg.value_coef * v_loss - cfg.entropy_coef * entropy
+    kl = jnp.mean(gaussian_kl(batch.action_mean, batch.action_log_std,
+                              jax.lax.stop_gradient(mean), jax.lax.stop_gradient(log_std)))
+    return loss, LossAux(pg_loss, v_loss, entropy, kl, clip_fraction)
 
 
 def _check_config(cfg: PPOConfig) -> None:
@@ -503,21 +571,10 @@ def make_ppo(network: Any, config: PPOConfig | None = None) -> PPO:
     def mode(state: TrainState, obs) -> jnp.ndarray:
         return network.apply(state.params, normalize(state, obs))[0]
 
-    def loss_fn(params, mb: _Batch):
-        mean, log_std, value = network.apply(params, mb.obs)
-        log_prob = gaussian_log_prob(mean, log_std, mb.action)
-        pg_loss, clip_fraction = surrogate_loss(log_prob, mb.log_prob, mb.advantage,
-                                                cfg.clip_param)
-        v_loss = value_loss(value, mb.value, mb.returns, cfg.clip_param, cfg.clip_value_loss)
-        entropy = jnp.mean(gaussian_entropy(log_std))
-        loss = pg_loss + cfg.value_coef * v_loss - cfg.entropy_coef * entropy
-        kl = jnp.mean(gaussian_kl(mb.action_mean, mb.action_log_std,
-                                  jax.lax.stop_gradient(mean), jax.lax.stop_gradient(log_std)))
-        return loss, _LossAux(pg_loss, v_loss, entropy, kl, clip_fraction)
+    grad_fn = jax.value_and_grad(lambda params, mb: ppo_loss(network.apply, params, mb, cfg),
+                                 has_aux=True)
 
-    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
-
-    def chunked_grad(params, mb: _Batch):
+    def chunked_grad(params, mb: Batch):
         """``grad_fn`` over ``cfg.grad_chunks`` equal slices of ``mb``, averaged."""
         k = cfg.grad_chunks
         if k == 1:
@@ -533,7 +590,7 @@ def make_ppo(network: Any, config: PPOConfig | None = None) -> PPO:
         total, _ = jax.lax.scan(add, zero, chunks)
         return jax.tree.map(lambda x: x / k, total)
 
-    def minibatch_step(carry, mb: _Batch):
+    def minibatch_step(carry, mb: Batch):
         params, opt_state, lr = carry
         if cfg.advantage_normalization == "minibatch":  # over the whole minibatch, not a slice
             mb = mb._replace(advantage=_normalize_adv(mb.advantage))
@@ -562,7 +619,7 @@ def make_ppo(network: Any, config: PPOConfig | None = None) -> PPO:
                                  cfg.gamma, cfg.gae_lambda)
         if cfg.advantage_normalization == "batch":
             advantage = _normalize_adv(advantage)
-        batch = _Batch(obs, rollout.action, rollout.log_prob, rollout.action_mean,
+        batch = Batch(obs, rollout.action, rollout.log_prob, rollout.action_mean,
                        rollout.action_log_std, rollout.value, advantage, returns)
         batch = jax.tree.map(lambda x: x.reshape(n, *x.shape[2:]), batch)
 

@@ -478,3 +478,31 @@ def test_ppo_solves_point_mass_reaching():
     assert random_score < 0.3 and initial_score < 0.5
     assert final_score > 0.8
     assert float(metrics.explained_variance) > 0.3
+
+
+def test_ppo_loss_is_the_surrogate_plus_the_value_loss_minus_the_entropy_bonus():
+    # law: ppo_loss is rsl_rl's sum of its named terms, each computed by the module's own
+    # functions on the network's outputs, and its KL is the behaviour-to-current Gaussian KL.
+    rng = np.random.default_rng(3)
+    n, a = 64, 3
+    f = lambda *shape: jnp.asarray(rng.normal(size=shape), jnp.float32)
+    mean, log_std, value = f(n, a), 0.1 * f(n, a), f(n)
+    apply = lambda params, obs: (mean * params, log_std, value * params)
+    batch = ppo.Batch(None, f(n, a), f(n), f(n, a), 0.1 * f(n, a), f(n), f(n), f(n))
+    cfg = ppo.PPOConfig(entropy_coef=0.01, value_coef=0.5)
+    loss, aux = ppo.ppo_loss(apply, 1.0, batch, cfg)
+    logp = networks.gaussian_log_prob(mean, log_std, batch.action)
+    pg, clip = ppo.surrogate_loss(logp, batch.log_prob, batch.advantage, cfg.clip_param)
+    vl = ppo.value_loss(value, batch.value, batch.returns, cfg.clip_param)
+    ent = jnp.mean(networks.gaussian_entropy(log_std))
+    np.testing.assert_allclose(loss, pg + 0.5 * vl - 0.01 * ent, rtol=1e-6)
+    np.testing.assert_allclose([aux.policy_loss, aux.value_loss, aux.entropy, aux.clip_fraction],
+                               [pg, vl, ent, clip], rtol=1e-6)
+    kl = networks.gaussian_kl(batch.action_mean, batch.action_log_std, mean, log_std)
+    np.testing.assert_allclose(aux.kl, jnp.mean(kl), rtol=1e-6)
+    # the gradient flows through the surrogate and value terms only (the KL is a measurement)
+    g = jax.grad(lambda p: ppo.ppo_loss(apply, p, batch, cfg)[0])(1.0)
+    g_ref = jax.grad(lambda p: ppo.surrogate_loss(networks.gaussian_log_prob(
+        mean * p, log_std, batch.action), batch.log_prob, batch.advantage)[0]
+        + 0.5 * ppo.value_loss(value * p, batch.value, batch.returns))(1.0)
+    np.testing.assert_allclose(g, g_ref, rtol=1e-5)

@@ -4,8 +4,6 @@
 #   check       (on this machine, before a device command) the size of what travels: the
 #               tracked tree, untracked files git does not ignore and the carried folders named
 #               as arguments (default .whl), against the device's 64 MiB; fails when over
-#   conv        the 57-channel convolution in each form (bench/conv_forms.py): checked against
-#               full float32, then timed at one minibatch; $OUT/conv_forms.json
 #   profile     whole PPO updates of the paper's encoder per variant (bench/profile_update.py),
 #               $OUT/updates.json ($VARIANTS; $TRACE: the variants to trace); a later `train`
 #               in the same command trains with the fastest variant that keeps float32
@@ -27,7 +25,8 @@
 #   go1         MuJoCo Playground's Go1 trained by brax PPO with and without the CoP stability
 #               term (examples/playground_cop.py, $GO1_STEPS per arm, default 50 M; $GO1_ARMS);
 #               $OUT/go1.tgz (curves.csv, curves.png, summary.json; carry .whl-peer)
-#   throughput  ours (footmap_attention, attention, mlp on the paper preset) and the peer
+#   throughput  ours (footmap_attention, attention, mlp on the paper preset; $THROUGHPUT_SETS:
+#               more --set words for all three) and the peer
 #               (bench/peer_ppo.py, MuJoCo Playground's brax PPO) one after the other, records
 #               with the ratio appended to bench/results/train_throughput.json, copied to $OUT
 #               (carry .whl-peer as well as .whl)
@@ -100,9 +99,6 @@ task_profile() {  # task_profile BUDGET_S
     tee -a "$OUT/log"
 }
 
-task_conv() {  # task_conv BUDGET_S
-  timeout "$1" python3 bench/conv_forms.py --out "$OUT/conv_forms.json" 2>&1 | tee -a "$OUT/log"
-}
 
 task_train() {  # task_train BUDGET_S
   local budget=$1 name from run args=() sets=() rc start=$SECONDS cap=
@@ -151,7 +147,7 @@ task_train() {  # task_train BUDGET_S
 
 task_curve() {  # task_curve BUDGET_S
   # the float32 reference and the fastest update variant of $OUT/updates.json (bfloat16 allowed;
-  # the defaults when none was measured) trained side by side on one card from one seed, new
+  # the preset's own form when none was measured) trained side by side on one card from one seed, new
   # runs of --preset paper, each on its share of the memory, until $CURVE_ITERATIONS or the
   # budget; metrics.jsonl of both to $OUT
   local budget=$1 fast=() s
@@ -162,7 +158,7 @@ task_curve() {  # task_curve BUDGET_S
   fi
   rm -rf runs/curve-f32 runs/curve-fast
   for arm in f32 fast; do
-    local sets=()
+    local sets=(--set network.compute_dtype=float32)
     [ "$arm" = fast ] && sets=("${fast[@]}")
     XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 timeout $(( budget - 5 )) python3 examples/train.py \
       --preset paper --run-dir runs/curve-$arm --iterations "${CURVE_ITERATIONS:-200}" \
@@ -193,7 +189,7 @@ task_throughput() {  # task_throughput BUDGET_S
   local budget=$1 start=$SECONDS each=${OURS_S:-70} enc runs=() left
   for enc in footmap_attention attention mlp; do
     timeout $(( each + 30 )) python3 examples/train.py --preset paper --encoder "$enc" \
-      --run-dir runs/tp_"$enc" --iterations 100000 --set log_every=10 --no-progress \
+      --run-dir runs/tp_"$enc" --iterations 100000 --set log_every=10 --no-progress ${THROUGHPUT_SETS:-} \
       --time-limit "$each" 2>&1 | tee "$OUT/tp_$enc.log" | tee -a "$OUT/log"
     runs+=(--run "paper:$enc:4096:$OUT/tp_$enc.log")
   done
@@ -223,7 +219,7 @@ task_go1() {  # task_go1 BUDGET_S
 [ $# -gt 0 ] || { sed -n '2,32p' "$0"; exit 2; }
 if [ "$1" = check ]; then shift; check "$@"; exit; fi
 for t in "$@"; do
-  case $t in conv|profile|curve|train|evaluate|throughput|brax|go1) ;;
+  case $t in profile|curve|train|evaluate|throughput|brax|go1) ;;
     *) echo "gpu.sh: unknown task '$t'"; exit 2;; esac
 done
 setup
@@ -233,7 +229,7 @@ while [ $# -gt 0 ]; do
   if [ $# -eq 0 ]; then
     budget=$(( LIMIT_S - SECONDS ))
   else
-    var=${t^^}_S; defaults=(conv=120 profile=90 curve=330 train=300 evaluate=300 throughput=330 brax=240 go1=330)
+    var=${t^^}_S; defaults=(profile=90 curve=330 train=300 evaluate=300 throughput=330 brax=240 go1=330)
     budget=${!var:-$(printf '%s\n' "${defaults[@]}" | sed -n "s/^$t=//p")}
   fi
   echo "== $t: ${budget} s ($(( LIMIT_S - SECONDS )) s left)" | tee -a "$OUT/log"

@@ -46,6 +46,9 @@ def main(argv: list[str]) -> int:
         return 0
     name, overrides, update_s = chosen
     print(f"pick_variant.py: {name} ({update_s:.3f} s per update)", file=sys.stderr)
+    # the dtype always spelled out: the preset's own (bfloat16 for --preset paper) must not
+    # leak into a variant measured in float32
+    overrides = {"compute_dtype": "float32", **overrides}
     print(" ".join(f"network.{k}={v}" for k, v in sorted(overrides.items())))
     return 0
 

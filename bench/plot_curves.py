@@ -9,6 +9,11 @@ Usage::
 
     python bench/plot_curves.py float32=runs/curve-f32 fast=runs/curve-fast \\
         --out docs/results/update_curves.png
+    python bench/plot_curves.py --csv docs/results/update_curves_h200.csv \\
+        --out docs/results/update_curves_h200.png      # the committed table of both runs
+
+``--csv`` reads a table with ``iteration``, ``env_steps`` and ``LABEL:KEY`` columns (one run per
+label) instead; it has no wall times, so no steps-per-second panel.
 """
 
 from __future__ import annotations
@@ -34,11 +39,27 @@ def read(path: str) -> list[dict]:
     return [r for r in rows if "env_steps" in r]
 
 
+def read_csv(path: str) -> dict[str, list[dict]]:
+    """The runs of a ``LABEL:KEY`` table, by label."""
+    import csv
+
+    runs: dict[str, list[dict]] = {}
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            base = {"iteration": int(row["iteration"]), "env_steps": float(row["env_steps"])}
+            for col, value in row.items():
+                label, sep, key = col.partition(":")
+                if sep:
+                    runs.setdefault(label, {})
+                    runs[label].setdefault(base["iteration"], dict(base))[key] = float(value)
+    return {label: [rows[i] for i in sorted(rows)] for label, rows in runs.items()}
+
+
 def steps_per_s(rows: list[dict]) -> np.ndarray:
     """Environment steps per second of each row's iteration (``time_s`` is the iteration's wall
     time; the first row of a call holds the compile: NaN where the step count does not grow)."""
     x = np.asarray([r["env_steps"] for r in rows], float)
-    t = np.asarray([r["time_s"] for r in rows], float)
+    t = np.asarray([r.get("time_s", np.nan) for r in rows], float)
     out = np.full(len(rows), np.nan)
     out[1:] = np.diff(x) / np.maximum(t[1:], 1e-9)
     return np.where(out > 0, out, np.nan)
@@ -66,7 +87,8 @@ def plot(runs: dict[str, list[dict]], out: Path) -> None:
                     if k.startswith("env/terrain_level/")})
     panels = [("reward/total", "mean reward per step"), ("env/terrain_level", "mean terrain level")]
     panels += [(f"env/terrain_level/{t}", f"level: {t}") for t in types]
-    panels.append(("sps", "env steps / s"))
+    if any("time_s" in r for rows in runs.values() for r in rows):
+        panels.append(("sps", "env steps / s"))
     cols = min(4, len(panels))
     rows_n = -(-len(panels) // cols)
     fig = Figure(figsize=(4.2 * cols, 3.0 * rows_n), layout="constrained")
@@ -88,11 +110,14 @@ def plot(runs: dict[str, list[dict]], out: Path) -> None:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("runs", nargs="+", help="LABEL=PATH (a run directory or metrics.jsonl)")
+    p.add_argument("runs", nargs="*", help="LABEL=PATH (a run directory or metrics.jsonl)")
+    p.add_argument("--csv", default=None, help="a LABEL:KEY table instead of runs")
     p.add_argument("--out", type=Path, default=None, help="the figure (PNG)")
     p.add_argument("--window", type=int, default=20, help="iterations averaged at the end")
     a = p.parse_args(argv)
-    runs = {}
+    runs = read_csv(a.csv) if a.csv else {}
+    if not runs and not a.runs:
+        p.error("give LABEL=PATH runs or --csv TABLE")
     for spec in a.runs:
         label, sep, path = spec.partition("=")
         if not sep:

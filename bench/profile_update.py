@@ -83,13 +83,6 @@ VARIANTS = {
     "banded_tf32": dict(attention_impl="folded", conv_impl="banded",
                         matmul_precision="tensorfloat32"),
     "banded_bf16": dict(attention_impl="folded", conv_impl="banded", compute_dtype="bfloat16"),
-    # the folded attention over the token parts, never concatenating the 187 tokens
-    "split_bf16": dict(attention_impl="split", compute_dtype="bfloat16"),
-    # the 57-channel convolution as Pallas kernels of shifted products (jaxloco._conv_taps)
-    "taps_f32": dict(attention_impl="split", conv_impl="taps"),
-    "taps_bf16": dict(attention_impl="split", conv_impl="taps", compute_dtype="bfloat16"),
-    "taps_folded_bf16": dict(attention_impl="folded", conv_impl="taps",
-                             compute_dtype="bfloat16"),
     # the AME baseline (no foot map), as it was and as it is now
     "attention_flax_f32": dict(encoder="attention", attention_impl="flax"),
     "attention_folded_f32": dict(encoder="attention", attention_impl="folded"),

@@ -94,7 +94,6 @@ import jax
 import jax.numpy as jnp
 
 from jaxloco import _validate
-from jaxloco._conv_taps import conv_same_taps
 from jaxloco.config import (  # the architecture is data (jaxloco.config), read here
     ENCODERS,
     Activation,
@@ -204,12 +203,6 @@ class _Conv(nn.Module):
         if impl == "auto":
             impl = "im2col" if jax.default_backend() == "cpu" else "xla"
         s = self.strides
-        if impl == "taps":
-            # the shifted-products kernels need stride 1 and a matrix-unit depth of channels;
-            # the 1-channel first layer is one small product of its 25-tap patches instead
-            if s == 1 and cin >= 8 and kh % 2 and kw % 2:
-                return conv_same_taps(x, kernel) + bias
-            impl = "im2col" if s == 1 else "xla"
         if impl == "xla":
             # zero output channels up to a multiple of 8 (tensor-core friendly), sliced off below
             pad = -self.features % 8
@@ -309,9 +302,8 @@ class _SingleQueryAttention(nn.Module):
     precision: jax.lax.Precision | None = None
 
     @nn.compact
-    def __call__(self, x: jnp.ndarray, tokens) -> jnp.ndarray:
-        # x: (N, d) query input; tokens: (N, T, d), or a tuple of parts (N, T, d_i) with sum d_i
-        # = d, the tokens' channels in order (never concatenated); returns (N, d)
+    def __call__(self, x: jnp.ndarray, tokens: jnp.ndarray) -> jnp.ndarray:
+        # x: (N, d) query input; tokens: (N, T, d); returns (N, d)
         d = x.shape[-1]
         h, hd = self.num_heads, d // self.num_heads
         wq, bq = _Projection((d, h, hd), 1, name="query")()
@@ -319,21 +311,14 @@ class _SingleQueryAttention(nn.Module):
         wv, bv = _Projection((d, h, hd), 1, name="value")()
         wo, bo = _Projection((h, hd, d), 2, name="out")()
         dt = self.dtype or jnp.float32
-        parts = tuple(tokens) if isinstance(tokens, (tuple, list)) else (tokens,)
-        x, wq, bq, wk, wv, bv, wo, bo = (a.astype(dt) for a in (x, wq, bq, wk, wv, bv, wo, bo))
-        parts = tuple(p.astype(dt) for p in parts)
+        x, tokens, wq, bq, wk, wv, bv, wo, bo = (
+            a.astype(dt) for a in (x, tokens, wq, bq, wk, wv, bv, wo, bo))
         ein = functools.partial(jnp.einsum, precision=self.precision)
         q = ein("nc,chd->nhd", x, wq) + bq                              # (N, H, D)
         u = ein("nhd,chd->nhc", q, wk) / jnp.sqrt(jnp.asarray(hd, dt))  # (N, H, d)
-        edges = [0]
-        for p in parts:
-            edges.append(edges[-1] + p.shape[-1])
-        us = [u[..., a:b] for a, b in zip(edges[:-1], edges[1:], strict=True)]
-        logits = sum(ein("ntc,nhc->nht", p, ui, preferred_element_type=jnp.float32)
-                     for p, ui in zip(parts, us, strict=True))          # (N, H, T)
+        logits = ein("ntc,nhc->nht", tokens, u)                         # (N, H, T)
         weights = jax.nn.softmax(logits.astype(jnp.float32), axis=-1).astype(dt)
-        ctx = jnp.concatenate([ein("nht,ntc->nhc", weights, p) for p in parts],
-                              axis=-1)                                  # (N, H, d)
+        ctx = ein("nht,ntc->nhc", weights, tokens)                      # (N, H, d)
         o = ein("nhc,chd->nhd", ctx, wv) + bv                           # (N, H, D)
         return ein("nhd,hdo->no", o, wo) + bo                           # (N, d)
 
@@ -374,17 +359,13 @@ class _AttentionEncoder(nn.Module):
         f = act(conv(cfg.cnn_channels, name="conv_0")(h))
         f = conv(d - n_extra, name="conv_1")(f)  # (N, 17, 11, d - n_extra)
         parts = [obs.scan_xyz, f] + ([obs.footmap] if self.use_footmap else [])
-        parts = [p.astype(f.dtype).reshape(p.shape[0], -1, p.shape[-1]) for p in parts]
+        tokens = jnp.concatenate([p.astype(f.dtype) for p in parts], axis=-1)
+        tokens = tokens.reshape(tokens.shape[0], -1, d)  # (N, 187, d)
         query = nn.Dense(d, name="query")(obs.proprio)  # (N, d), float32
-        if cfg.attention_impl == "split":  # the parts (N, 187, d_i), never concatenated
-            z = _SingleQueryAttention(cfg.num_heads, dtype=dt, precision=prec, name="mha")(
-                query, tuple(parts))
-        elif cfg.attention_impl == "folded":
-            tokens = jnp.concatenate(parts, axis=-1)  # (N, 187, d)
+        if cfg.attention_impl == "folded":
             z = _SingleQueryAttention(cfg.num_heads, dtype=dt, precision=prec, name="mha")(
                 query, tokens)
         else:
-            tokens = jnp.concatenate(parts, axis=-1)
             z = nn.MultiHeadDotProductAttention(
                 num_heads=cfg.num_heads, qkv_features=d, out_features=d, dtype=dt,
                 precision=prec, name="mha",

@@ -9,12 +9,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from jaxloco import networks
-from jaxloco._conv_taps import conv_same_taps
 from jaxloco.networks import NetworkConfig, make_actor_critic, param_count
 from jaxloco.observation import Observation
 
@@ -102,62 +101,6 @@ def test_banded_convolution_is_xlas_convolution(h, w, cin, cout, k, stride, seed
     np.testing.assert_allclose(y, y_ref, rtol=1e-5, atol=1e-5)
     for a, b in zip(jax.tree.leaves(g), jax.tree.leaves(g_ref), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4)
-
-
-@settings(max_examples=8)
-@given(h=st.integers(1, 9), w=st.integers(1, 9), cin=st.integers(1, 20), cout=st.integers(1, 20),
-       k=st.sampled_from([1, 3, 5]), seed=st.integers(0, 2**16))
-def test_taps_convolution_is_xlas_convolution(h, w, cin, cout, k, seed):
-    # law: the shifted-products kernels (jaxloco._conv_taps, run by Pallas's interpreter off
-    # the GPU) are the stride-1 SAME convolution: value and both gradients equal lax.conv's at
-    # full float32 to float rounding, for any grid, channel counts (padded inside to powers of
-    # two) and odd kernel, kernels wider than the grid included.
-    rng = np.random.default_rng(seed)
-    x = jnp.asarray(rng.normal(size=(3, h, w, cin)), jnp.float32)
-    kern = jnp.asarray(rng.normal(size=(k, k, cin, cout)), jnp.float32)
-    dy = jnp.asarray(rng.normal(size=(3, h, w, cout)), jnp.float32)
-    ref = lambda x, kern: jax.lax.conv_general_dilated(
-        x, kern, (1, 1), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"),
-        precision=jax.lax.Precision.HIGHEST)
-
-    def value_and_grads(conv):
-        return jax.jit(lambda x, kern: (conv(x, kern), jax.grad(
-            lambda x, kern: jnp.sum(conv(x, kern) * dy), (0, 1))(x, kern)))(x, kern)
-
-    (y_ref, g_ref), (y, g) = value_and_grads(ref), value_and_grads(conv_same_taps)
-    assert y.shape == y_ref.shape
-    np.testing.assert_allclose(y, y_ref, rtol=1e-5, atol=1e-4)
-    for a, b in zip(g, g_ref, strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-4)
-
-
-def test_taps_convolution_names_bad_arguments():
-    x = jnp.zeros((2, 5, 5, 3))
-    with pytest.raises(ValueError, match=r"argument 'x'.*\(N, H, W, C\)"):
-        conv_same_taps(x[0], jnp.zeros((3, 3, 3, 4)))
-    with pytest.raises(ValueError, match="argument 'kernel' has 2 input channels"):
-        conv_same_taps(x, jnp.zeros((3, 3, 2, 4)))
-    with pytest.raises(ValueError, match="argument 'kernel' is 2 x 3"):
-        conv_same_taps(x, jnp.zeros((2, 3, 3, 4)))
-
-
-@pytest.mark.parametrize(("conv_impl", "attention_impl"), [("taps", "folded"), ("im2col", "split"),
-                                                           ("taps", "split")])
-def test_fast_forms_give_the_losses_and_gradients_of_im2col(conv_impl, attention_impl):
-    # law: the taps convolution and the split attention (the token parts never concatenated)
-    # compute the paper encoder's function with the same parameters: the PPO loss and every
-    # gradient leaf within 1e-5 relative of im2col + folded (float32).
-    obs = _obs((16,), seed=9)
-    ref_loss, ref_grads = _ppo_loss_and_grads("footmap_attention", obs, conv_impl="im2col")
-    loss, grads = _ppo_loss_and_grads("footmap_attention", obs, conv_impl=conv_impl,
-                                      attention_impl=attention_impl)
-    assert abs(float(loss - ref_loss)) <= 1e-5 * abs(float(ref_loss))
-    for path, g, r in zip(jax.tree_util.tree_leaves_with_path(grads),
-                          jax.tree.leaves(grads), jax.tree.leaves(ref_grads), strict=True):
-        if float(jnp.max(jnp.abs(r))) < 1e-6:  # the key bias: no gradient in either form
-            assert float(jnp.max(jnp.abs(g))) < 1e-6
-            continue
-        assert _rel(g, r) < 1e-5, (jax.tree_util.keystr(path[0]), _rel(g, r))
 
 
 def test_foot_map_moves_only_the_footmap_encoder():

@@ -27,9 +27,9 @@ Encoder = Literal["footmap_attention", "attention", "cnn", "mlp", "transformer",
 """An encoder name (``NetworkConfig.encoder``)."""
 Activation = Literal["elu", "relu", "tanh"]
 """A hidden-layer activation (``NetworkConfig.activation``)."""
-ConvImpl = Literal["auto", "xla", "im2col", "banded", "taps"]
+ConvImpl = Literal["auto", "xla", "im2col", "banded"]
 """How the heightmap convolutions are computed (``NetworkConfig.conv_impl``)."""
-AttentionImpl = Literal["folded", "split", "flax"]
+AttentionImpl = Literal["folded", "flax"]
 """How the single-query attention is computed (``NetworkConfig.attention_impl``)."""
 ComputeDtype = Literal["float32", "bfloat16"]
 """The heightmap encoders' computation dtype (``NetworkConfig.compute_dtype``)."""
@@ -63,9 +63,8 @@ class NetworkConfig:
       transformer_layers, transformer_heads, transformer_mlp_ratio: the LocoFormer-style encoder.
       policy_head_scale: scale of the policy output layer's initial weights.
       conv_impl: how the convolutions are computed: ``"xla"`` (``lax.conv_general_dilated``),
-        ``"im2col"`` (patches, then one matrix product), ``"banded"`` (below), ``"taps"``
-        (below) or ``"auto"`` (im2col on the CPU backend, xla elsewhere). Same parameters and
-        results either way.
+        ``"im2col"`` (patches, then one matrix product), ``"banded"`` (below) or ``"auto"``
+        (im2col on the CPU backend, xla elsewhere). Same parameters and results either way.
         XLA:CPU runs convolution gradients inside a ``lax.scan`` (PPO's minibatch loop) 30-300x
         slower than outside one (measured here, jax 0.10.2); the im2col form runs at full speed
         in a scan, but its patches take ``N x 187 x 400`` floats for the 16-channel layer (7.4
@@ -81,18 +80,8 @@ class NetworkConfig:
         of 16 channels are not). The ``"xla"`` form pads the output channels to a multiple of 8
         with zero weights (the padding is sliced off again), so cuDNN can pick its tensor-core
         kernels for the paper's 57-channel layer; the parameters and the result are unchanged.
-        ``"taps"`` computes each stride-1 layer of 8 or more input channels as the sum over the
-        25 kernel taps of one matrix product each, in Pallas kernels (``jaxloco._conv_taps``:
-        Triton on GPUs, Pallas's interpreter elsewhere, which is slow); the forward pass, the
-        input gradient and the kernel gradient each one kernel, without cuDNN's layout
-        conversions. Layers it cannot take (the 1-channel first layer, strided layers) fall
-        back to im2col (stride 1) or xla. Its float32 products use the GPU's default (TF32)
-        whatever ``matmul_precision`` says.
       attention_impl: how the single-query attention of the two attention encoders is computed:
-        ``"folded"`` (default), ``"split"`` (the folded form over the token parts ``[xyz, CNN
-        features, foot map]`` one by one: the 187 x 64 tokens are never concatenated, the
-        logits are the sum of the parts' products, accumulated in float32) or ``"flax"``
-        (``nn.MultiHeadDotProductAttention``). Same
+        ``"folded"`` (default) or ``"flax"`` (``nn.MultiHeadDotProductAttention``). Same
         parameters (``mha/{query,key,value,out}/{kernel,bias}``, flax's shapes) and the same
         function to float rounding: with one query, ``q_h . (W_k,h t + b_k,h) = (W_k,h q_h) . t
         + const`` and the constant cancels in the softmax, and ``sum_t a_t (W_v,h t + b_v,h) =

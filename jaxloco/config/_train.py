@@ -149,11 +149,14 @@ PRESETS: dict[str, TrainConfig] = {
     ),
     # The paper: 4096 robots, the six-terrain curriculum, its PPO table, two entropy stages.
     # The paper gives no iteration counts (25 h on an RTX 4090); 15000 + the switch at 10000 are
-    # ours.
+    # ours. The heightmap encoders compute in bfloat16 (float32 accumulation; the MLPs, the
+    # action distribution and the losses in float32): 1.38x the env steps/s of float32 on one
+    # H200 with the same learning curve over 200 iterations from one seed (BENCHMARKS.md).
     "paper": TrainConfig(
         num_envs=4096,
         iterations=15000,
         env=EnvConfig(terrain=terrain_lib.TRAINING),
+        network=NetworkConfig(compute_dtype="bfloat16"),
         ppo=PPOConfig.for_stage(1),
         stage2_iteration=10000,
         stage2_entropy_coef=ENTROPY_COEF_BY_STAGE[2],

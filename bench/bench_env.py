@@ -3,8 +3,9 @@
 Measures, on whatever device runs it, for each robot count and collision option:
   * policy steps/s of a jitted ``lax.scan`` of ``--steps`` vmapped ``env.step`` calls with random
     actions (4 physics substeps each), on the full curriculum grid with perception and domain
-    randomization on: the same protocol as ``../shared/bench/anchor_playground.py`` (raw env,
-    random actions, 20-step scan), so the two can be compared as a ratio from one command;
+    randomization on: the protocol of MuJoCo Playground's raw-environment step benchmark
+    (arXiv 2502.08844, https://github.com/google-deepmind/mujoco_playground: raw env, random
+    actions, 20-step scan), so that the two can be compared as a ratio from one command;
   * JIT compile time of that scan;
   * peak device memory (GPU only);
   * the time of the perception and stability primitives alone (height scan + foot position map +

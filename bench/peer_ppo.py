@@ -2,17 +2,19 @@
 
     python bench/peer_ppo.py Go1JoystickRoughTerrain 8192 655360
 
-Adapted from the project's shared peer benchmark (``../shared/bench/anchor_playground.py``): the
-same environment set-up (MJX impl "jax", placeholder meshes for the Go1's visual assets, which
-never collide, so physics cost is unchanged) and Playground's own tuned PPO settings, without the
-raw-environment part. Brax times each training epoch (rollout + SGD, no evaluation) in
-``training/walltime``; the figure to use is the env steps between the last two evaluations over
-the walltime between them (``PEER_TRAIN_SPS``), which leaves out the compiling first epoch.
+The peer is MuJoCo Playground (Zakka et al., "MuJoCo Playground", arXiv 2502.08844;
+https://github.com/google-deepmind/mujoco_playground, ``playground==0.2.0``): its Go1 joystick
+environment as ``registry.load`` builds it (MJX impl "jax", placeholder meshes for the Go1's visual
+assets, which never collide, so physics cost is unchanged) trained with brax's PPO and
+Playground's own tuned settings (``mujoco_playground.config.locomotion_params.brax_ppo_config``).
+Brax times each training epoch (rollout + SGD, no evaluation) in ``training/walltime``; the figure
+to use is the env steps between the last two evaluations over the walltime between them
+(``PEER_TRAIN_SPS``), which leaves out the compiling first epoch.
 Brax's own ``training/sps`` multiplies one epoch's steps by ``num_resets_per_eval`` (10 in
 Playground's Go1 settings) but divides by one epoch's time, so it reads 10x too high.
 
-Runs only where ``playground`` and ``brax`` are installed (the GPU machine, from carried wheels:
-BENCHMARKS.md).
+Runs only where ``playground`` and ``brax`` are installed (``pip install -e ".[interop]"``, or
+the wheels ``bench/make_wheels.sh`` downloads for a machine without a package index).
 """
 
 from __future__ import annotations

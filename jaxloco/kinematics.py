@@ -55,7 +55,8 @@ class LegGeometry:
     """Link dimensions of a quadruped with three revolute joints per leg (hashable: usable as a
     static argument of ``jax.jit``).
 
-    Defaults are the Unitree A1 (legged_gym ``a1.urdf``; see ``REFERENCE.md``).
+    Defaults are the Unitree A1 (legged_gym's ``resources/robots/a1/urdf/a1.urdf``,
+    https://github.com/leggedrobotics/legged_gym/blob/master/resources/robots/a1/urdf/a1.urdf).
 
     Attributes:
       hip_positions: per leg (FR, FL, RR, RL), the hip (abduction) joint's position in the base

@@ -196,3 +196,41 @@ def test_every_example_flag_shown_exists(path):
                     if not PLACEHOLDER.fullmatch(f)
                     and (f not in flags.get(s, frozenset()) if s else f not in known_anywhere)})
     assert not wrong, f"{path.name} shows flags the scripts' --help does not list: {wrong}"
+
+
+# --------------------------------------------------------------------------------------------
+# Pointers out of the project
+# --------------------------------------------------------------------------------------------
+
+SOURCES = [p for pattern in ("*.py", "*.xml", "*.sh", "*.toml", "*.md", "*.ipynb", "Makefile")
+           for p in _tracked(pattern)]
+# A document by name (``REFERENCE.md``, ``STYLE.md``): the upper-case names the project writes.
+DOCUMENT_NAME = re.compile(r"(?<![\w/.-])([A-Z][A-Z_]+\.md)\b")
+OUTSIDE = re.compile(r"\.\./shared\b|\bshared (?:REFERENCE|bench|runs)\b")
+
+
+def outside_pointers(path: Path) -> list[str]:
+    """The names in one file that point outside the project: a document by name that the
+    repository does not have, or the ``../shared`` folder beside a working copy."""
+    text = path.read_text(errors="replace")
+    have = {p.name for p in MARKDOWN}
+    found = [f"{name}: no such document in the repository"
+             for name in sorted(set(DOCUMENT_NAME.findall(text))) if name not in have]
+    found += [f"{m.group(0)!r}: outside the repository" for m in OUTSIDE.finditer(text)]
+    return found
+
+
+def test_outside_pointers_are_found(tmp_path):
+    (tmp_path / "a.py").write_text('"""As in ../shared/bench/x.py; see REFERENCE.md and '
+                                   'README.md."""\n')
+    assert [g.split(":")[0] for g in outside_pointers(tmp_path / "a.py")] == \
+        ["REFERENCE.md", "'../shared'"]
+
+
+def test_no_project_file_points_outside_the_project():
+    """Sources, documents and robot files cite what a user can open: files of the repository,
+    or public sources by their address (legged_gym's URDF, MuJoCo Menagerie, arXiv)."""
+    this = Path(__file__).resolve()
+    problems = {p.relative_to(ROOT).as_posix(): outside_pointers(p) for p in SOURCES
+                if p.resolve() != this and outside_pointers(p)}
+    assert not problems, problems

@@ -1,5 +1,5 @@
-"""Every notebook in ``notebooks/`` runs from a clean state without an error (STYLE.md: "Notebooks
-import the library; they do not paste it. They run in CI."), and is committed with the outputs of
+"""Every notebook in ``notebooks/`` runs from a clean state without an error (notebooks
+import the library rather than paste it, and they run in CI), and is committed with the outputs of
 its current code, so that its figures show on the repository page.
 
 Each notebook runs in a fresh kernel of *this* interpreter (the venv's python, whatever kernels

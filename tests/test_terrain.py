@@ -693,7 +693,7 @@ def test_generator_docstrings_are_the_written_ones():
 # -- the layout: one stage per private module, terrain.py the public face ---------------------
 
 STAGES = ("_terrain_generators", "_terrain_grid", "_terrain_sampling", "_terrain_mujoco")
-# What each stage may import of the others (DESIGN.md: imports point down only).
+# What each stage may import of the others (docs/architecture.md: imports point down only).
 MAY_IMPORT = {
     "_terrain_generators": set(),
     "_terrain_grid": {"_terrain_generators"},

@@ -1,7 +1,7 @@
 """A training run's configuration as data: :class:`TrainConfig` and the named presets.
 
 :class:`TrainConfig` and :data:`PRESETS` (``"cpu"``, ``"flat"``, ``"paper"``) are the one source of
-truth for an experiment (STYLE.md, habit 6): ``jaxloco.training`` runs one, ``jaxloco.cli`` sets its
+truth for an experiment: ``jaxloco.training`` runs one, ``jaxloco.cli`` sets its
 fields from a command line, :func:`~jaxloco.config.save_config` writes it next to the checkpoints.
 """
 

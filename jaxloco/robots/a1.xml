@@ -1,7 +1,10 @@
 <!--
   Unitree A1-class quadruped for MJX (impl="jax"), written for jaxloco from the published A1
-  parameters (legged_gym resources/robots/a1/urdf/a1.urdf; see shared REFERENCE.md). No meshes: every
-  geom is a primitive that MJX collides with a heightfield (sphere, capsule, box).
+  parameters: legged_gym's resources/robots/a1/urdf/a1.urdf
+  (https://github.com/leggedrobotics/legged_gym/blob/master/resources/robots/a1/urdf/a1.urdf);
+  MuJoCo Menagerie's unitree_a1 (https://github.com/google-deepmind/mujoco_menagerie/tree/main/unitree_a1)
+  has the same kinematic structure. No meshes: every geom is a primitive that MJX collides with a
+  heightfield (sphere, capsule, box).
 
   Kinematics (matches jaxloco.kinematics.A1_GEOMETRY):
     trunk, hip joint (about x): {leg}_hip at (+-0.183, +-0.047, 0)

@@ -1,4 +1,4 @@
-"""Training: the jitted PPO iteration and the host loop around it (STYLE.md, habit 8).
+"""Training: the jitted PPO iteration and the host loop around it.
 
 A run is configured by a :class:`~jaxloco.config.TrainConfig` (``jaxloco.config``: presets, JSON;
 ``jaxloco.cli``: the command line), learns with the PPO of :func:`jaxloco.learner.make_stage_ppo`

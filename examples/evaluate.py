@@ -21,7 +21,7 @@ The command line is ``jaxloco/scripts/evaluate.py`` (``--help`` lists every flag
 
 import sys
 
-from jaxloco.scripts.evaluate import main
+from jaxloco.scripts import evaluate_main as main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -17,7 +17,7 @@ The command line is ``jaxloco/scripts/play.py`` (``--help`` lists every flag). I
 
 import sys
 
-from jaxloco.scripts.play import main
+from jaxloco.scripts import play_main as main
 
 if __name__ == "__main__":
     sys.exit(main())

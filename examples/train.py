@@ -20,7 +20,7 @@ The command line is ``jaxloco/scripts/train.py`` (``--help`` lists every flag): 
 
 import sys
 
-from jaxloco.scripts.train import main
+from jaxloco.scripts import train_main as main
 
 if __name__ == "__main__":
     sys.exit(main())

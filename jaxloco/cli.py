@@ -25,10 +25,14 @@ import types
 import typing
 from collections.abc import Sequence
 
+from jaxloco import _extras
+
 # Imported here, not where it is used: tyro 1.0 hashes every name in ``builtins`` when first
 # imported, and the interactive interpreter (and doctest) keeps its last shown value there as
-# ``_``; a tuple holding a list then makes ``import tyro`` raise TypeError.
-import tyro
+# ``_``; a tuple holding a list then makes ``import tyro`` raise TypeError. Without tyro (the
+# core install) the error is one line naming the train extra.
+with _extras.required_by("jaxloco.cli", "train"):
+    import tyro
 
 from jaxloco import commands as commands_lib
 from jaxloco import footmap as footmap_lib

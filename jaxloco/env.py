@@ -45,9 +45,13 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
-from flax import struct
+
+from jaxloco import _extras
+
+with _extras.required_by("jaxloco.env", "env"):  # the env extra: one line naming it if missing
+    import mujoco
+    from flax import struct
 
 from jaxloco import (
     commands,
@@ -73,7 +77,8 @@ from jaxloco.config import (  # the settings are data; the others keep their old
 )
 from jaxloco.observation import Observation
 
-with warp_notice_hidden():  # mjx prints a notice when the optional warp backend is missing
+# mjx prints a notice when the optional warp backend is missing
+with _extras.required_by("jaxloco.env", "env"), warp_notice_hidden():
     from mujoco import mjx
 
 __all__ = [

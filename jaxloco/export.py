@@ -51,8 +51,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import mujoco
 import numpy as np
+
+from jaxloco import _extras
+
+with _extras.required_by("jaxloco.export", "deploy"):  # one line naming the extra if missing
+    import mujoco
 
 if TYPE_CHECKING:
     import jax

@@ -35,10 +35,13 @@ import pathlib
 from typing import NamedTuple
 
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 
-from jaxloco import _validate
+from jaxloco import _extras, _validate
+
+with _extras.required_by("jaxloco.robot", "env"):  # the env extra: one line naming it if missing
+    import mujoco
+
 from jaxloco.config import (  # the robot's settings are data (jaxloco.config), read here
     DEFAULT_TERRAIN_COLLISION,
     TERRAIN_COLLISION,

@@ -19,7 +19,7 @@ PACKAGE = ROOT / "jaxloco"
 # The layers, bottom first: a module may import its own layer and those below it. A name is the
 # first part after ``jaxloco.`` (a package such as ``config`` covers its modules).
 LAYERS: dict[str, tuple[str, ...]] = {
-    "primitives": ("", "_validate", "_static", "_moved", "_quiet_mjx", "_logs", "frames",
+    "primitives": ("", "_validate", "_static", "_moved", "_quiet_mjx", "_logs", "_extras", "frames",
                    "kinematics",
                    "footmap", "stability", "commands", "curriculum", "distributions",
                    "normalization", "observation", "rewards", "randomization", "terrain",

@@ -21,7 +21,7 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 # configs (paths relative to ``jaxloco/``).
 JAX_ONLY = ("stability", "commands", "kinematics", "footmap", "frames", "terrain", "curriculum",
             "distributions", "normalization", "observation", "rewards", "randomization",
-            "_validate", "_quiet_mjx", "_moved", "_logs", "__init__", "config/__init__",
+            "_validate", "_quiet_mjx", "_moved", "_logs", "_extras", "__init__", "config/__init__",
             "config/_codec", "config/_env", "config/_learning", "config/_robot", "config/_train")
 
 # Import name -> the distribution that must be declared for it. ``jupyter_client`` comes with
@@ -175,3 +175,17 @@ def test_the_makefile_installs_what_the_suite_imports():
 def test_the_closure_follows_self_references():
     # the helper itself: without following "jaxloco[env,learn]" train would lack mujoco
     assert "mujoco-mjx" in _closure({"train"}) and "mujoco" not in _closure(set())
+
+
+def test_the_extras_named_in_error_messages_are_pyprojects():
+    """``jaxloco._extras`` (what a missing import's one line names) holds, for each extra, what
+    ``pyproject.toml`` installs with it, and every optional package's distribution."""
+    from jaxloco import _extras
+
+    core = _closure(set())
+    for extra, names in _extras.EXTRAS.items():
+        assert {DISTRIBUTION[n] for n in names} == _closure({extra}) - core, extra
+        assert {_extras.PACKAGES[n].lower() for n in names} == _closure({extra}) - core, extra
+    optional = {name for name, dist in DISTRIBUTION.items() if dist in _closure(
+        set(_extras.EXTRAS)) - core and name != "jupyter_client"}
+    assert optional == set(_extras.PACKAGES)

@@ -1,10 +1,12 @@
 """jaxloco: pure-JAX locomotion primitives for quadrupeds and an MJX training loop.
 
-The primitive modules (``frames``, ``stability``, ``commands``, ``kinematics``, ``footmap``,
-``terrain``, ``rewards``, ``randomization``) and ``distributions`` need only jax; import them
+The core install (jax and numpy) covers the jax-only modules: ``frames``, ``stability``,
+``commands``, ``kinematics``, ``footmap``, ``terrain``, ``curriculum``, ``observation``,
+``rewards``, ``randomization``, ``distributions``, ``normalization`` and ``config``; import them
 directly, e.g. ``from jaxloco.stability import cop_margin``. A run's configuration
-(``jaxloco.config``) is plain data that needs jax and numpy alone. ``docs/architecture.md`` draws
-the layers; ``import jaxloco`` imports nothing and changes nothing in the interpreter.
+(``jaxloco.config``) is plain data. The other modules need an extra of ``pyproject.toml``, and
+say which one when it is missing. ``docs/architecture.md`` draws the layers; ``import jaxloco``
+imports nothing and changes nothing in the interpreter.
 """
 
 __all__ = [

@@ -14,6 +14,8 @@ import tomllib
 
 import pytest
 
+import jaxloco
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 
@@ -189,3 +191,36 @@ def test_the_extras_named_in_error_messages_are_pyprojects():
     optional = {name for name, dist in DISTRIBUTION.items() if dist in _closure(
         set(_extras.EXTRAS)) - core and name != "jupyter_client"}
     assert optional == set(_extras.PACKAGES)
+
+
+# --------------------------------------------------------------------------------------------
+# What the documents say about installing holds
+# --------------------------------------------------------------------------------------------
+
+README = (ROOT / "README.md").read_text()
+
+
+def _jax_only_list(text: str) -> set[str]:
+    """The module names of a document's sentence "... the jax-only modules: a, b and c."."""
+    found = re.search(r"jax-only modules:(.*?)[.;]\s", text, flags=re.S)
+    assert found, "no 'jax-only modules:' sentence"
+    return set(re.findall(r"[a-z_]+", found.group(1))) - {"and"}
+
+
+def test_readme_init_and_pyproject_list_the_same_jax_only_modules():
+    public = {m.split("/")[0] for m in JAX_ONLY if not m.startswith("_")}
+    for where, text in (("README.md", README), ("jaxloco/__init__.py", jaxloco.__doc__),
+                        ("pyproject.toml", (ROOT / "pyproject.toml").read_text())):
+        assert _jax_only_list(text) == public, where
+
+
+def test_readmes_install_line_is_the_makefiles():
+    line = next(ln for ln in README.splitlines() if ln.startswith("Without `make`"))
+    extras = set(re.search(r"\.\[([\w,]+)\]", line).group(1).split(","))
+    assert extras == _makefile_extras()
+
+
+def test_readme_states_pyprojects_python_and_cuda():
+    assert f'`requires-python = "{PYPROJECT["requires-python"]}"`' in README
+    cuda = re.match(r"jax\[\w+\]", PYPROJECT["optional-dependencies"]["cuda"][0]).group(0)
+    assert f"It installs `{cuda}`" in README

@@ -14,6 +14,8 @@ import tomllib
 
 import pytest
 
+import jaxloco
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 
@@ -21,7 +23,7 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 # configs (paths relative to ``jaxloco/``).
 JAX_ONLY = ("stability", "commands", "kinematics", "footmap", "frames", "terrain", "curriculum",
             "distributions", "normalization", "observation", "rewards", "randomization",
-            "_validate", "_quiet_mjx", "_moved", "_logs", "__init__", "config/__init__",
+            "_validate", "_quiet_mjx", "_moved", "_logs", "_extras", "__init__", "config/__init__",
             "config/_codec", "config/_env", "config/_learning", "config/_robot", "config/_train")
 
 # Import name -> the distribution that must be declared for it. ``jupyter_client`` comes with
@@ -175,3 +177,50 @@ def test_the_makefile_installs_what_the_suite_imports():
 def test_the_closure_follows_self_references():
     # the helper itself: without following "jaxloco[env,learn]" train would lack mujoco
     assert "mujoco-mjx" in _closure({"train"}) and "mujoco" not in _closure(set())
+
+
+def test_the_extras_named_in_error_messages_are_pyprojects():
+    """``jaxloco._extras`` (what a missing import's one line names) holds, for each extra, what
+    ``pyproject.toml`` installs with it, and every optional package's distribution."""
+    from jaxloco import _extras
+
+    core = _closure(set())
+    for extra, names in _extras.EXTRAS.items():
+        assert {DISTRIBUTION[n] for n in names} == _closure({extra}) - core, extra
+        assert {_extras.PACKAGES[n].lower() for n in names} == _closure({extra}) - core, extra
+    optional = {name for name, dist in DISTRIBUTION.items() if dist in _closure(
+        set(_extras.EXTRAS)) - core and name != "jupyter_client"}
+    assert optional == set(_extras.PACKAGES)
+
+
+# --------------------------------------------------------------------------------------------
+# What the documents say about installing holds
+# --------------------------------------------------------------------------------------------
+
+README = (ROOT / "README.md").read_text()
+
+
+def _jax_only_list(text: str) -> set[str]:
+    """The module names of a document's sentence "... the jax-only modules: a, b and c."."""
+    found = re.search(r"jax-only modules:(.*?)[.;]\s", text, flags=re.S)
+    assert found, "no 'jax-only modules:' sentence"
+    return set(re.findall(r"[a-z_]+", found.group(1))) - {"and"}
+
+
+def test_readme_init_and_pyproject_list_the_same_jax_only_modules():
+    public = {m.split("/")[0] for m in JAX_ONLY if not m.startswith("_")}
+    for where, text in (("README.md", README), ("jaxloco/__init__.py", jaxloco.__doc__),
+                        ("pyproject.toml", (ROOT / "pyproject.toml").read_text())):
+        assert _jax_only_list(text) == public, where
+
+
+def test_readmes_install_line_is_the_makefiles():
+    line = next(ln for ln in README.splitlines() if ln.startswith("Without `make`"))
+    extras = set(re.search(r"\.\[([\w,]+)\]", line).group(1).split(","))
+    assert extras == _makefile_extras()
+
+
+def test_readme_states_pyprojects_python_and_cuda():
+    assert f'`requires-python = "{PYPROJECT["requires-python"]}"`' in README
+    cuda = re.match(r"jax\[\w+\]", PYPROJECT["optional-dependencies"]["cuda"][0]).group(0)
+    assert f"It installs `{cuda}`" in README

@@ -30,6 +30,7 @@ PACKAGES: dict[str, str] = {
     "imageio": "imageio",
     "brax": "brax",
     "mujoco_playground": "playground",
+    "wandb": "wandb",
 }
 """Import name -> the distribution an extra installs for it (the optional ones)."""
 
@@ -44,6 +45,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "train": _TRAIN,
     "deploy": (*_TRAIN, "jax2onnx", "onnxruntime", "imageio"),
     "interop": (*_TRAIN, "brax", "mujoco_playground"),
+    "wandb": (*_TRAIN, "wandb"),
 }
 """Extra -> the import names it makes available (the extras it includes counted in), smallest
 first: the first extra that has a package is the one a message names for it."""

@@ -53,6 +53,7 @@ DISTRIBUTION = {
     "imageio": "imageio",
     "brax": "brax",
     "mujoco_playground": "playground",
+    "wandb": "wandb",
 }
 
 # Files whose imports need the ``deploy`` extra (ONNX export and playback) beyond ``train``
@@ -61,6 +62,8 @@ DEPLOY_FILES = ("jaxloco/export.py", "jaxloco/play",
                 "tests/test_deploy.py")
 # ... and those that need the ``interop`` extra (MuJoCo Playground, brax)
 INTEROP_FILES = ("jaxloco/interop", "examples/playground_cop.py", "tests/test_interop.py")
+# Files whose imports need the ``wandb`` extra (TrainConfig.loggers "wandb") beyond ``train``
+WANDB_FILES = ("jaxloco/training/_wandb.py",)
 
 
 # the suite's own modules (a test may import a sibling's helpers, e.g. its toy environment)
@@ -156,10 +159,11 @@ def _needs_deploy(path: pathlib.Path) -> bool:
 def test_the_train_extra_covers_the_package_and_the_examples():
     files = _sources("jaxloco", "examples")
     assert ROOT / "jaxloco" / "config" / "_env.py" in files  # subpackages are read too
-    core = [f for f in files if not _under(f, INTEROP_FILES)]
+    core = [f for f in files if not _under(f, INTEROP_FILES + WANDB_FILES)]
     for extras, chosen in (({"train"}, [f for f in core if not _needs_deploy(f)]),
                            ({"deploy"}, core),
-                           ({"interop"}, [f for f in files if _under(f, INTEROP_FILES)])):
+                           ({"interop"}, [f for f in files if _under(f, INTEROP_FILES)]),
+                           ({"wandb"}, [f for f in files if _under(f, WANDB_FILES)])):
         have = _closure(extras)
         missing = {f.relative_to(ROOT).as_posix(): sorted(_needed(f) - have) for f in chosen
                if _needed(f) - have}

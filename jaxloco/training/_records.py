@@ -6,7 +6,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import secrets
 import threading
 from pathlib import Path
 
@@ -51,7 +50,9 @@ class _Logger:
             raise
         loggers = ("tensorboard",) if config is None else config.loggers
         if "wandb" in loggers:
-            self.wandb = _WandB(run_dir, config)
+            from jaxloco.training._wandb import WandBRun
+
+            self.wandb = WandBRun(run_dir, config, _plot_learning_curve)
         if "tensorboard" not in loggers:
             return
         from tensorboardX import SummaryWriter
@@ -133,48 +134,6 @@ class _Logger:
                 threading.excepthook = self._hook
         if self.tb_failed is not None and not quiet:
             self._raise_if_full(self.tb_failed, "writing TensorBoard events (tb/)")
-
-
-class _WandB:
-    """One Weights & Biases run per run directory: its id is kept in ``RUN/wandb_id``, so a
-    resumed run logs into the same W&B run (``resume="allow"``); its files go under
-    ``RUN/wandb/``. ``WANDB_MODE`` (``offline``, ``disabled``) and the other ``WANDB_*``
-    variables apply as usual."""
-
-    def __init__(self, run_dir: Path, config):
-        try:
-            import wandb
-        except ModuleNotFoundError:
-            raise ModuleNotFoundError(
-                "loggers 'wandb' needs Weights & Biases: pip install 'jaxloco[wandb]'"
-            ) from None
-        from jaxloco.config import config_to_dict
-
-        self.module = wandb
-        id_path = run_dir / "wandb_id"
-        run_id = id_path.read_text().strip() if id_path.exists() else secrets.token_hex(4)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        id_path.write_text(run_id + "\n")
-        self.run = wandb.init(project=config.wandb_project, name=run_dir.name, id=run_id,
-                              resume="allow", dir=str(run_dir), config=config_to_dict(config))
-
-    def log(self, iteration: int, env_steps: int, scalars: dict[str, float]) -> None:
-        """One iteration's scalars at W&B step ``iteration`` (``env_steps`` logged beside)."""
-        self.run.log({**scalars, "env_steps": env_steps}, step=iteration)
-
-    def finish(self, metrics_path: Path, quiet: bool) -> None:
-        """The learning-curve figure as ``learning_curve`` (an image, unless ``quiet``: the run
-        is ending on an error), then close the run."""
-        try:
-            if quiet:
-                return
-            if metrics_path.exists():
-                figure = metrics_path.with_name("learning_curve.png")
-                _plot_learning_curve(metrics_path, figure)
-                if figure.exists():
-                    self.run.log({"learning_curve": self.module.Image(str(figure))})
-        finally:
-            self.run.finish()
 
 
 def _abandon(tb) -> None:

@@ -323,6 +323,23 @@ def test_the_papers_figures_sit_beside_ours_when_asked():
     assert "| paper: MLP | 58.7 | 62.1 | 0.268 | 69.3 |" in overall
 
 
+def test_a_method_on_fewer_terrains_stays_out_of_the_overall_table():
+    # law: the overall table only holds methods evaluated on every terrain the widest one ran
+    # (a mean over 6 terrains beside one over 15 would mislead); the narrower method gets its
+    # own table with its terrain count, missing cells read "-", and the stones tables leave out
+    # a method with no stones (or sweep) rows.
+    narrow = [dict(r, method="Ours-random-heading") for r in _rows() if r["method"] == "Ours"
+              and r["protocol"] == "terrain" and r["terrain"] == "smooth"]
+    md = ev.markdown_tables(_rows() + narrow)
+    overall, rest = md.split("## Evaluated on fewer terrains")
+    assert "| Ours | 80.0 |" in overall and "random-heading" not in overall
+    assert "| Ours-random-heading | 1 | 80.0 | 90.0 | 0.200 | 60.0 |" in rest
+    per_terrain = rest.split("## Success rate per terrain")[1].split("## Stones")[0]
+    assert "| Ours-random-heading | 80.0 | - | - |" in per_terrain
+    stones = rest.split("## Stones: success rate by level")[1]
+    assert "random-heading" not in stones
+
+
 def test_plot_writes_a_png(tmp_path):
     ev.plot_results(_rows(), tmp_path / "success.png")
     assert (tmp_path / "success.png").read_bytes()[:4] == b"\x89PNG"

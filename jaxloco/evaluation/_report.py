@@ -87,7 +87,11 @@ def markdown_tables(rows: Sequence[dict], paper_reference: bool = False) -> str:
     level, stones by velocity (rows = methods).
 
     Overall values are means over all (terrain, level) rows of the ``"terrain"`` protocol (the
-    paper's "average success rates of all terrains and all difficulties").
+    paper's "average success rates of all terrains and all difficulties"). A method evaluated on
+    fewer terrains than the widest one (e.g. ``<method>-random-heading``, the six training
+    terrains) is not put beside the others in that table: it gets its own, which says over how
+    many terrains its means are. A cell a method has no rows for reads ``-``, and the stones
+    tables leave out methods without stones (or sweep) rows.
 
     Args:
       rows: result rows (:data:`CSV_COLUMNS`), any number of methods.
@@ -101,37 +105,52 @@ def markdown_tables(rows: Sequence[dict], paper_reference: bool = False) -> str:
     methods = _methods(rows)
     terr = [r for r in rows if r["protocol"] == "terrain"]
     sweep = [r for r in rows if r["protocol"] == "velocity"]
-    out = ["## Overall performance", ""]
-    body = []
-    for m in methods:
+    covered = {m: len({r["terrain"] for r in terr if r["method"] == m}) for m in methods}
+    widest = max(covered.values(), default=0)
+
+    def overall(m):
         mr = [r for r in terr if r["method"] == m]
-        body.append([m, f"{100 * _mean(mr, 'success'):.1f}", f"{100 * _mean(mr, 'survival'):.1f}",
-                     f"{_mean(mr, 'tracking_error'):.3f}", f"{_mean(mr, 'power'):.1f}"])
+        return [m, f"{100 * _mean(mr, 'success'):.1f}", f"{100 * _mean(mr, 'survival'):.1f}",
+                f"{_mean(mr, 'tracking_error'):.3f}", f"{_mean(mr, 'power'):.1f}"]
+
+    columns = ["Method", "Success rate [%] ↑", "Survival rate [%] ↑", "Tracking error [m/s] ↓",
+               "Power [W] ↓"]
+    out = ["## Overall performance", ""]
+    body = [overall(m) for m in methods if covered[m] == widest]
     if paper_reference:
         body += [[f"paper: {m}", f"{a:.1f}", f"{b:.1f}", f"{c:.3f}", f"{d:.1f}"]
                  for m, (a, b, c, d) in PAPER_OVERALL.items()]
-    out.append(_table(["Method", "Success rate [%] ↑", "Survival rate [%] ↑",
-                       "Tracking error [m/s] ↓", "Power [W] ↓"], body))
+    out.append(_table(columns, body))
+    narrower = [m for m in methods if 0 < covered[m] < widest]
+    if narrower:
+        out += ["", "## Evaluated on fewer terrains (means over the terrains each ran; not "
+                "comparable with the overall table)", ""]
+        out.append(_table(columns[:1] + ["Terrains"] + columns[1:],
+                          [[m, str(covered[m])] + overall(m)[1:] for m in narrower]))
+
+    def cell(sel):
+        return f"{100 * _mean(sel, 'success'):.1f}" if sel else "-"
+
     terrains = list(dict.fromkeys(r["terrain"] for r in terr))
     if terrains:
         out += ["", "## Success rate per terrain [%] (mean over levels; * out of domain)", ""]
         header = ["Method"] + [t + ("*" if t in terrain_lib.OOD_TYPES else "") for t in terrains]
-        body = [[m] + [f"{100 * _mean([r for r in terr if r['method'] == m and r['terrain'] == t], 'success'):.1f}"  # noqa: E501
+        body = [[m] + [cell([r for r in terr if r["method"] == m and r["terrain"] == t])
                        for t in terrains] for m in methods]
         out.append(_table(header, body))
     stones = [r for r in terr if r["terrain"] == "stones"]
     if stones:
         levels = sorted({r["level"] for r in stones})
         out += ["", "## Stones: success rate by level [%]", ""]
-        body = [[m] + [f"{100 * _mean([r for r in stones if r['method'] == m and r['level'] == lv], 'success'):.1f}"  # noqa: E501
-                       for lv in levels] for m in methods]
+        body = [[m] + [cell([r for r in stones if r["method"] == m and r["level"] == lv])
+                       for lv in levels] for m in _methods(stones)]
         out.append(_table(["Method"] + [str(lv) for lv in levels], body))
     if sweep:
         vels = sorted({r["velocity"] for r in sweep})
         out += ["", f"## {sweep[0]['terrain'].capitalize()}: success rate by commanded velocity "
                 "[%] (mean over levels; success = distance > half the commanded)", ""]
-        body = [[m] + [f"{100 * _mean([r for r in sweep if r['method'] == m and r['velocity'] == v], 'success'):.1f}"  # noqa: E501
-                       for v in vels] for m in methods]
+        body = [[m] + [cell([r for r in sweep if r["method"] == m and r["velocity"] == v])
+                       for v in vels] for m in _methods(sweep)]
         out.append(_table(["Method"] + [f"{v:g} m/s" for v in vels], body))
     return "\n".join(out) + "\n"
 

@@ -10,7 +10,7 @@ $(BIN)/python:
 
 install: $(BIN)/python
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e ".[test,train,notebooks,deploy,interop]"
+	$(BIN)/pip install -q -e ".[test,train,notebooks,deploy,interop,viewer]"
 
 # Lint, then the whole test suite (notebooks included), CPU only.
 test: install

@@ -51,6 +51,7 @@ DISTRIBUTION = {
     "imageio": "imageio",
     "brax": "brax",
     "mujoco_playground": "playground",
+    "viser": "viser",
 }
 
 # Files whose imports need the ``deploy`` extra (ONNX export and playback) beyond ``train``
@@ -59,6 +60,8 @@ DEPLOY_FILES = ("jaxloco/export.py", "jaxloco/play",
                 "tests/test_deploy.py")
 # ... and those that need the ``interop`` extra (MuJoCo Playground, brax)
 INTEROP_FILES = ("jaxloco/interop", "examples/playground_cop.py", "tests/test_interop.py")
+# ... and those that need the ``viewer`` extra (the browser viewer: viser) beyond ``deploy``
+VIEWER_FILES = ("jaxloco/play/_web.py",)
 
 
 # the suite's own modules (a test may import a sibling's helpers, e.g. its toy environment)
@@ -154,9 +157,10 @@ def _needs_deploy(path: pathlib.Path) -> bool:
 def test_the_train_extra_covers_the_package_and_the_examples():
     files = _sources("jaxloco", "examples")
     assert ROOT / "jaxloco" / "config" / "_env.py" in files  # subpackages are read too
-    core = [f for f in files if not _under(f, INTEROP_FILES)]
+    core = [f for f in files if not _under(f, INTEROP_FILES + VIEWER_FILES)]
     for extras, chosen in (({"train"}, [f for f in core if not _needs_deploy(f)]),
                            ({"deploy"}, core),
+                           ({"viewer"}, [f for f in files if _under(f, VIEWER_FILES)]),
                            ({"interop"}, [f for f in files if _under(f, INTEROP_FILES)])):
         have = _closure(extras)
         missing = {f.relative_to(ROOT).as_posix(): sorted(_needed(f) - have) for f in chosen

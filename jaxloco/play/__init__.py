@@ -29,7 +29,8 @@ tops). No domain randomization, noise or action delay (the evaluation's robot).
 The package's rooms: ``_spec`` (:class:`PolicySpec`, the numbers of ``policy.json``), ``_policy``
 (ONNX, a run, zeros), ``_world`` (the world and its ids), ``_observe`` (the numpy observation),
 ``_run`` (the PD law, falls, :class:`Simulation`, headless, viewer, video), ``_sim2sim``
-(:func:`compare_with_mjx`).
+(:func:`compare_with_mjx`), ``_web`` (the browser viewer: :class:`Player`, :class:`WebViewer`,
+:func:`run_web`; needs the ``viewer`` extra, viser, imported only when a viewer is made).
 
 Example::
 
@@ -62,6 +63,7 @@ from jaxloco.play._run import (
 )
 from jaxloco.play._sim2sim import compare_with_mjx
 from jaxloco.play._spec import PolicySpec
+from jaxloco.play._web import Player, SceneFrame, WebViewer, run_web, scene_frame
 from jaxloco.play._world import WorldIndex, load_world, world_index
 
 __all__ = [
@@ -86,6 +88,11 @@ __all__ = [
     "run_viewer",
     "write_video",
     "compare_with_mjx",
+    "Player",
+    "SceneFrame",
+    "scene_frame",
+    "WebViewer",
+    "run_web",
 ]
 
 # The world an export carries is the export's (jaxloco.export); the old paths warn.

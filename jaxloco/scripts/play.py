@@ -14,6 +14,13 @@ stops. ``--headless`` runs ``--command vx vy wz`` (world frame; the robot starts
 ``--duration`` s and prints (and with ``--json`` writes) distance_m, mean_speed_mps, fell and
 seconds. ``--video`` (.gif, or .mp4 with imageio) needs an OpenGL context (MUJOCO_GL=egl or
 osmesa without a display).
+
+    jaxloco-play policies/flat-mlp --web                  # a browser viewer (no display needed)
+
+``--web`` serves the viewer in a browser (viser, the ``viewer`` extra) and prints its URL: the
+robot, the terrain, the height scan and the foot map, the commanded and actual velocity; pause,
+step, the command, the terrain and level. ``--port`` (default 8080; a busy one moves to the next
+free) and ``--host`` (default 0.0.0.0, every interface; 127.0.0.1 behind an SSH tunnel).
 """
 
 from __future__ import annotations
@@ -42,6 +49,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--json", type=Path, help="write the headless result here")
     p.add_argument("--video", type=Path, help="headless: also render a .gif or .mp4")
     p.add_argument("--zero", action="store_true", help="replace the policy by zero actions")
+    p.add_argument("--web", action="store_true", help="a browser viewer (viser); prints its URL")
+    p.add_argument("--port", type=int, default=8080, help="--web: port (default 8080)")
+    p.add_argument("--host", default="0.0.0.0",
+                   help="--web: interface (default 0.0.0.0; 127.0.0.1 for this machine only)")
     return p.parse_args(argv)
 
 
@@ -66,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: argument --video is {str(args.video)!r}; expected a .gif or .mp4 file",
               file=sys.stderr)
         return 2
+    if args.web:
+        return _web(args, policy, meta)
     command = args.command
     speed = max(1.0, abs(command[0]) + abs(command[1])) if command else 1.0
     try:
@@ -103,6 +116,17 @@ def main(argv: list[str] | None = None) -> int:
         spec = play.PolicySpec.from_metadata(meta)
         play.write_video(frames, args.video, fps=1.0 / (every * spec.dt))
         print(f"wrote {args.video}")
+    return 0
+
+
+def _web(args: argparse.Namespace, policy: play.Policy, meta: dict) -> int:
+    """``--web``: serve the browser viewer until Ctrl-C."""
+    try:
+        play.run_web(policy, meta, args.terrain, args.level, args.command or (0.0, 0.0, 0.0),
+                     host=args.host, port=args.port)
+    except (ImportError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -52,6 +52,7 @@ DISTRIBUTION = {
     "brax": "brax",
     "mujoco_playground": "playground",
     "viser": "viser",
+    "websockets": "websockets",
 }
 
 # Files whose imports need the ``deploy`` extra (ONNX export and playback) beyond ``train``

@@ -31,6 +31,7 @@ PACKAGES: dict[str, str] = {
     "brax": "brax",
     "mujoco_playground": "playground",
     "wandb": "wandb",
+    "viser": "viser",
 }
 """Import name -> the distribution an extra installs for it (the optional ones)."""
 
@@ -46,6 +47,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "deploy": (*_TRAIN, "jax2onnx", "onnxruntime", "imageio"),
     "interop": (*_TRAIN, "brax", "mujoco_playground"),
     "wandb": (*_TRAIN, "wandb"),
+    "viewer": (*_TRAIN, "jax2onnx", "onnxruntime", "imageio", "viser"),
 }
 """Extra -> the import names it makes available (the extras it includes counted in), smallest
 first: the first extra that has a package is the one a message names for it."""

@@ -54,6 +54,8 @@ DISTRIBUTION = {
     "brax": "brax",
     "mujoco_playground": "playground",
     "wandb": "wandb",
+    "viser": "viser",
+    "websockets": "websockets",
 }
 
 # Files whose imports need the ``deploy`` extra (ONNX export and playback) beyond ``train``
@@ -64,6 +66,8 @@ DEPLOY_FILES = ("jaxloco/export.py", "jaxloco/play",
 INTEROP_FILES = ("jaxloco/interop", "examples/playground_cop.py", "tests/test_interop.py")
 # Files whose imports need the ``wandb`` extra (TrainConfig.loggers "wandb") beyond ``train``
 WANDB_FILES = ("jaxloco/training/_wandb.py",)
+# ... and those that need the ``viewer`` extra (the browser viewer: viser) beyond ``deploy``
+VIEWER_FILES = ("jaxloco/play/_web.py",)
 
 
 # the suite's own modules (a test may import a sibling's helpers, e.g. its toy environment)
@@ -159,9 +163,10 @@ def _needs_deploy(path: pathlib.Path) -> bool:
 def test_the_train_extra_covers_the_package_and_the_examples():
     files = _sources("jaxloco", "examples")
     assert ROOT / "jaxloco" / "config" / "_env.py" in files  # subpackages are read too
-    core = [f for f in files if not _under(f, INTEROP_FILES + WANDB_FILES)]
+    core = [f for f in files if not _under(f, INTEROP_FILES + WANDB_FILES + VIEWER_FILES)]
     for extras, chosen in (({"train"}, [f for f in core if not _needs_deploy(f)]),
                            ({"deploy"}, core),
+                           ({"viewer"}, [f for f in files if _under(f, VIEWER_FILES)]),
                            ({"interop"}, [f for f in files if _under(f, INTEROP_FILES)]),
                            ({"wandb"}, [f for f in files if _under(f, WANDB_FILES)])):
         have = _closure(extras)

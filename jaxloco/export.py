@@ -159,7 +159,8 @@ def policy_metadata(config: TrainConfig, source: dict | None = None) -> dict[str
       ``kp`` (N m/rad), ``kd`` (N m s/rad), ``torque_limits`` (N m), ``sim_dt`` (s),
       ``substeps``, ``control_hz``, ``footmap`` (weight, sigma, grid), ``scan_grid`` (xs, ys m,
       yaw frame), ``leg_geometry`` (m), ``start_height`` (m), ``max_tilt`` (rad),
-      ``terrain_collision``, ``obs_clip``.
+      ``trunk_contact_grid`` (the base-contact test points), ``terrain_collision``,
+      ``obs_clip``.
     """
     from jaxloco import robot
     from jaxloco.kinematics import A1_GEOMETRY, LEG_NAMES
@@ -229,6 +230,7 @@ def policy_metadata(config: TrainConfig, source: dict | None = None) -> dict[str
         },
         "start_height": rc.start_height,
         "max_tilt": env.max_tilt,
+        "trunk_contact_grid": list(env.trunk_contact_grid),
         "terrain_collision": env.terrain_collision,
         "obs_clip": config.ppo.obs_clip,
     }

@@ -88,23 +88,30 @@ def test_metadata_describes_the_observation(flat_export):
     assert (meta["kp"], meta["kd"], meta["action_scale"]) == (40.0, 1.0, 0.25)
 
 
-def test_numpy_observation_equals_the_environments():
-    """``play.observe`` from ``MjData`` against ``LocomotionEnv._observe`` on rough ground, at a
-    tilted, moving state: proprio and foot map to float32 rounding; the ray-cast scan equals the
-    grid sampled on MuJoCo's triangles (the environment interpolates bilinearly)."""
-    import mujoco
-
-    config = config_lib.load_config(ATTENTION)
-    tcfg = dataclasses.replace(terrain_lib.TEST, types=("rough",), proportions=(1.0,))
-    env = LocomotionEnv(dataclasses.replace(config.env, noise=None, terrain=tcfg,
-                                            randomization=NO_RANDOMIZATION))
-    state = jax.jit(env.reset_at)(jax.random.PRNGKey(3), 0, 2)
-    rng = np.random.default_rng(0)
+def _tilted_moving_state(env, rng, level=2):
+    """A reset state of ``env`` with joints, orientation and velocities scrambled (float64)."""
+    state = jax.jit(env.reset_at)(jax.random.PRNGKey(3), 0, level)
     qpos = np.asarray(state.data.qpos, np.float64).copy()
     qpos[7:] += rng.normal(0, 0.3, 12)
     quat = rng.normal(size=4) + np.array([3.0, 0, 0, 0])
     qpos[3:7] = quat / np.linalg.norm(quat)
-    qvel = rng.normal(size=env.mj_model.nv)
+    return state, qpos, rng.normal(size=env.mj_model.nv)
+
+
+@pytest.mark.parametrize("terrain", ["rough", "stones"])
+def test_player_observation_equals_the_environments(terrain):
+    """``play.observe`` from ``MjData`` against ``LocomotionEnv._observe`` at a tilted, moving
+    state: proprio, foot map and height scan to float32 rounding. On stones the scan samples
+    the heightfield's nodes bilinearly, as the environment does: MuJoCo's triangles (the ray
+    casts the player used to read) differ from it by centimetres at the stones' corners."""
+    import mujoco
+
+    config = config_lib.load_config(ATTENTION)
+    tcfg = dataclasses.replace(terrain_lib.TEST, types=(terrain,), proportions=(1.0,))
+    env = LocomotionEnv(dataclasses.replace(config.env, noise=None, terrain=tcfg,
+                                            randomization=NO_RANDOMIZATION))
+    rng = np.random.default_rng(0)
+    state, qpos, qvel = _tilted_moving_state(env, rng)
     cmd, last = np.array([0.7, -0.3, 0.4]), rng.normal(size=12)
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     want = env._observe(jax.random.PRNGKey(0), f32(qpos), f32(qvel), f32(cmd), f32(last),
@@ -113,15 +120,85 @@ def test_numpy_observation_equals_the_environments():
     data.qpos[:], data.qvel[:] = qpos, qvel
     mujoco.mj_forward(env.mj_model, data)
     spec = play.PolicySpec.from_metadata(export.policy_metadata(config))
-    proprio, scan, fmap = play.observe(spec, play.world_index(env.mj_model, spec), env.mj_model,
-                                       data, cmd, last)
+    index = play.world_index(env.mj_model, spec)
+    proprio, scan, fmap = play.observe(spec, index, env.mj_model, data, cmd, last)
     np.testing.assert_allclose(proprio, want.proprio, atol=1e-5)
     np.testing.assert_allclose(fmap, want.footmap, atol=1e-5)
     assert fmap.max() > 1.0  # feet are on the grid
+    np.testing.assert_allclose(scan, want.scan_xyz, atol=1e-5)
+    assert np.ptp(scan[..., 2]) > 0.02  # the check sees terrain, not a plane
+    rays = play.terrain_heights(env.mj_model, data, index, _world_xy(qpos, scan), method="rays")
     tri = terrain_lib.height_scan(env.grid, f32(qpos[:3]), play.yaw_of(qpos[3:7]), env.scan_xy,
                                   method="triangle")
-    np.testing.assert_allclose(scan, tri, atol=1e-5)
-    assert np.ptp(scan[..., 2]) > 0.02  # rough ground: the check sees terrain, not a plane
+    np.testing.assert_allclose(rays - qpos[2], np.asarray(tri)[..., 2].reshape(-1), atol=1e-5)
+    if terrain == "stones":  # the scan the player used to read is not the environment's here
+        assert np.abs(rays - qpos[2] - scan[..., 2].reshape(-1)).max() > 0.01
+
+
+def _world_xy(qpos, scan):
+    """World xy of yaw-frame scan points around the base ``qpos``."""
+    yaw = float(play.yaw_of(qpos[3:7]))
+    c, s = np.cos(yaw), np.sin(yaw)
+    x, y = scan[..., 0].reshape(-1), scan[..., 1].reshape(-1)
+    return np.stack([qpos[0] + c * x - s * y, qpos[1] + s * x + c * y], -1)
+
+
+def test_player_falls_where_the_environment_terminates():
+    """``play.fall_state`` against the environment's termination (base contact of the trunk's
+    test points, tilt beyond ``max_tilt``) at random poses low over stairs: the same verdict
+    wherever no test point is within 0.1 mm of the surface. A thigh below the terrain is a
+    touch (``play.leg_touch``), not a fall, as in the environment."""
+    import mujoco
+
+    config = config_lib.load_config(ATTENTION)
+    tcfg = dataclasses.replace(terrain_lib.TEST, types=("stairs_down",), proportions=(1.0,))
+    env = LocomotionEnv(dataclasses.replace(config.env, noise=None, terrain=tcfg,
+                                            randomization=NO_RANDOMIZATION))
+    from jaxloco.env import _trunk_test_points
+
+    spec = play.PolicySpec.from_metadata(export.policy_metadata(config))
+    assert spec.trunk_contact_grid == config.env.trunk_contact_grid
+    index = play.world_index(env.mj_model, spec)
+    np.testing.assert_allclose(
+        play.trunk_test_points(index.trunk_half_extents, spec.trunk_contact_grid),
+        _trunk_test_points(env.index.trunk_half_extents, config.env.trunk_contact_grid),
+        atol=1e-7)
+    rng = np.random.default_rng(1)
+    state = jax.jit(env.reset_at)(jax.random.PRNGKey(0), 0, 2)
+    base = jax.jit(lambda q: (env._base_contact(env._measure_base(q, jnp.zeros(env.mj_model.nv),
+                                                                  jnp.zeros(3))),
+                              env._measure_base(q, jnp.zeros(env.mj_model.nv), jnp.zeros(3)).B_g))
+    data = mujoco.MjData(env.mj_model)
+    verdicts, touches = [], 0
+    for _ in range(120):
+        qpos = np.asarray(state.data.qpos, np.float64).copy()
+        qpos[0:2] += rng.uniform(-1.5, 1.5, 2)
+        ground = float(terrain_lib.sample_heights(env.grid, jnp.asarray(qpos[:2])))
+        qpos[2] = ground + rng.uniform(0.0, 0.25)
+        axis = rng.normal(size=3)
+        angle = rng.uniform(0.0, 1.3)
+        qpos[3:7] = np.concatenate([[np.cos(angle / 2)],
+                                    np.sin(angle / 2) * axis / np.linalg.norm(axis)])
+        qpos[7:] += rng.normal(0, 0.5, 12)
+        data.qpos[:] = qpos
+        mujoco.mj_forward(env.mj_model, data)
+        R = data.xmat[index.trunk_body].reshape(3, 3)
+        W_pts = data.xpos[index.trunk_body] + play.trunk_test_points(
+            index.trunk_half_extents, spec.trunk_contact_grid) @ R.T
+        gap = W_pts[:, 2] - play.terrain_heights(env.mj_model, data, index, W_pts[:, :2])
+        contact, B_g = base(jnp.asarray(qpos, jnp.float32))
+        tilt = float(np.arccos(np.clip(-float(B_g[2]), -1, 1)))
+        if np.abs(gap).min() < 1e-4 or abs(tilt - spec.max_tilt) < 1e-4:
+            continue
+        want = bool(contact) or tilt > config.env.max_tilt
+        got = play.fall_state(env.mj_model, data, index, spec)
+        verdicts.append((want, got is not None))
+        if got is None and play.leg_touch(env.mj_model, data, index) is not None:
+            touches += 1
+    verdicts = np.array(verdicts)
+    assert len(verdicts) > 100 and 0.2 < verdicts[:, 0].mean() < 0.8  # both verdicts occur
+    np.testing.assert_array_equal(verdicts[:, 1], verdicts[:, 0])
+    assert touches > 0  # legs touched the terrain where neither engine calls it a fall
 
 
 def test_flat_policy_walks_in_c_mujoco(tmp_path):

@@ -10,21 +10,24 @@ One control step, as ``jaxloco.env`` does it in MJX:
 
 1. the observation, in numpy, from ``MjData`` (:func:`observe`): base velocities and projected
    gravity from ``qpos``/``qvel``, the command in the yaw frame, joint angles and velocities, the
-   last action; the 17 x 11 height scan by **ray casting** (``mujoco.mj_ray``, vertical rays
-   against the terrain geom only) at the scan points in the yaw frame; the foot position map from
-   **forward kinematics of the measured joint angles** (the legs' geometry in the JSON);
+   last action; the 17 x 11 height scan at the scan points in the yaw frame, **interpolated
+   bilinearly between the heightfield's nodes** as the environment samples its height array
+   (:func:`terrain_heights`; vertical ``mujoco.mj_ray`` casts are its other method); the foot
+   position map from **forward kinematics of the measured joint angles** (the legs' geometry in
+   the JSON);
 2. the policy's action, clipped to ``+-action_clip``;
 3. ``substeps`` physics steps ``mujoco.mj_step``, each with the PD law ``tau = clip(kp (q_default
    + action_scale a - q) - kd qd, -limit, limit)`` on the measured joints;
-4. the fall test (:func:`fall_state`): a corner of the trunk box below the terrain (the
-   environment's base contact), a hip or thigh closer to the terrain than its radius, or a tilt
-   beyond ``max_tilt``.
+4. the fall test (:func:`fall_state`), the environment's termination: a trunk test point (the
+   grid of ``trunk_contact_grid`` points over the box's underside and its top corners,
+   :func:`trunk_test_points`) below the terrain (the base contact), or a tilt beyond
+   ``max_tilt``; a hip or thigh touching the terrain is recorded (:func:`leg_touch`), not a fall.
 
 Differences from the MJX environment (RESULTS.md, "Sim-to-sim"): the contacts are C MuJoCo's
 (on a heightfield one contact per overlapped cell, each with that cell's normal; MJX keeps at most
-four per geom pair, with upward normals), and the scan reads MuJoCo's triangulated surface where
-the environment interpolates its height array bilinearly (the same on flat ground and on flat
-tops). No domain randomization, noise or action delay (the evaluation's robot).
+four per geom pair, with upward normals), in float64 where MJX steps in float32. The observation
+and the fall test are the environment's. No domain randomization, noise or action delay (the
+evaluation's robot).
 
 The package's rooms: ``_spec`` (:class:`PolicySpec`, the numbers of ``policy.json``), ``_policy``
 (ONNX, a run, zeros), ``_world`` (the world and its ids), ``_observe`` (the numpy observation),
@@ -54,10 +57,12 @@ from jaxloco.play._policy import Policy, load_policy, zero_policy
 from jaxloco.play._run import (
     Simulation,
     fall_state,
+    leg_touch,
     pd_torque,
     reset_data,
     run_headless,
     run_viewer,
+    trunk_test_points,
     write_video,
 )
 from jaxloco.play._sim2sim import compare_with_mjx
@@ -79,7 +84,9 @@ __all__ = [
     "terrain_heights",
     "observe",
     "pd_torque",
+    "trunk_test_points",
     "fall_state",
+    "leg_touch",
     "reset_data",
     "Simulation",
     "run_headless",

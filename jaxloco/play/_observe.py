@@ -1,5 +1,5 @@
 """The observation in numpy, from ``MjData``, as ``jaxloco.env`` builds it in MJX: frames, the legs'
-forward kinematics, the foot position map, the ray-cast height scan (no JAX)."""
+forward kinematics, the foot position map, the height scan from the heightfield's nodes (no JAX)."""
 
 from __future__ import annotations
 
@@ -83,23 +83,39 @@ def foot_position_map(Y_feet_xy: np.ndarray, spec: PolicySpec) -> np.ndarray:
 
 
 def terrain_heights(
-    model: mujoco.MjModel, data: mujoco.MjData, index: WorldIndex, W_xy: np.ndarray
+    model: mujoco.MjModel, data: mujoco.MjData, index: WorldIndex, W_xy: np.ndarray,
+    method: str = "bilinear",
 ) -> np.ndarray:
-    """Terrain height under world points by vertical ray casting (``mujoco.mj_ray``).
+    """Terrain height under world points: the environment's sampling, or vertical ray casts.
 
-    Each ray starts at ``index.ray_top`` above the point and points down; only the terrain's
-    geom group is hit (the robot is invisible to it).
+    ``"bilinear"`` (default) interpolates the heightfield's nodes bilinearly, clamped to its edge,
+    as ``jaxloco.terrain.sample_heights`` reads the environment's height array: the height scan
+    and the base-contact test then equal the environment's. ``"rays"`` casts ``mujoco.mj_ray``
+    down from ``index.ray_top`` against the terrain's geom group only (the robot is invisible to
+    it): MuJoCo's triangulated surface, what C MuJoCo collides with. The two agree at the nodes,
+    along cell edges and on every plane; they differ inside a cell whose four corners are not
+    coplanar (a stone's or an obstacle's corner: up to the height of the step).
 
     Args:
-      model, data: the world (``data``'s geom poses are read: call after a step or forward).
+      model, data: the world (``data``'s geom poses are read by the rays: call after a step or
+        forward).
       index: the world's :class:`WorldIndex`.
       W_xy: ``(N, 2)`` m, world frame.
+      method: ``"bilinear"`` or ``"rays"``.
 
     Returns:
-      ``(N,)`` m, world heights; a ray that misses the terrain (off the heightfield) reads 0, the
-      border's height.
+      ``(N,)`` m, world heights; with rays, a ray that misses the terrain (off the heightfield)
+      reads 0, the border's height.
+
+    Raises:
+      ValueError: an unknown ``method``.
     """
     W_xy = np.asarray(W_xy, np.float64).reshape(-1, 2)
+    if method == "bilinear":
+        return _bilinear(index, W_xy)
+    if method != "rays":
+        raise ValueError(f"terrain_heights: argument 'method' is {method!r}; expected "
+                         "'bilinear' or 'rays'")
     out = np.zeros(W_xy.shape[0])
     down = np.array([0.0, 0.0, -1.0])
     group = index.geomgroup
@@ -109,6 +125,22 @@ def terrain_heights(
         d = mujoco.mj_ray(model, data, np.array([x, y, top]), down, group, 1, -1, geomid)
         out[i] = top - d if d >= 0 else 0.0
     return out
+
+
+def _bilinear(index: WorldIndex, W_xy: np.ndarray) -> np.ndarray:
+    """``jaxloco.terrain.sample_heights``' bilinear interpolation on the world's nodes, numpy."""
+    h = index.terrain_z
+    nx, ny = h.shape
+    if nx < 2 or ny < 2:
+        return np.full(W_xy.shape[0], h[0, 0])
+    f = (W_xy - index.terrain_origin) / index.terrain_spacing
+    fx = np.clip(f[:, 0], 0.0, nx - 1)
+    fy = np.clip(f[:, 1], 0.0, ny - 1)
+    i0 = np.clip(np.floor(fx).astype(np.int64), 0, nx - 2)
+    j0 = np.clip(np.floor(fy).astype(np.int64), 0, ny - 2)
+    tx, ty = fx - i0, fy - j0
+    return ((1 - tx) * (1 - ty) * h[i0, j0] + tx * (1 - ty) * h[i0 + 1, j0]
+            + (1 - tx) * ty * h[i0, j0 + 1] + tx * ty * h[i0 + 1, j0 + 1])
 
 
 def _command_obs(spec: PolicySpec, W_command: np.ndarray, yaw: float) -> np.ndarray:
@@ -134,7 +166,7 @@ def observe(
 
     Args:
       spec, index: the policy's settings and the world's ids.
-      model, data: the world, after ``mj_step`` or ``mj_forward`` (the rays read geom poses).
+      model, data: the world, after ``mj_step`` or ``mj_forward``.
       W_command: ``(3,)`` the stored command (world-frame ``vx, vy`` m/s and yaw rate rad/s in
         global mode; base frame in local mode; third entry a heading, rad, with heading commands).
       last_action: ``(12,)`` the previous (clipped) action.

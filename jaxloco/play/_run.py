@@ -17,8 +17,8 @@ from jaxloco.play._policy import Policy
 from jaxloco.play._spec import PolicySpec
 from jaxloco.play._world import WorldIndex, world_index
 
-__all__ = ["pd_torque", "fall_state", "reset_data", "Simulation", "run_headless", "run_viewer",
-           "write_video"]
+__all__ = ["pd_torque", "trunk_test_points", "fall_state", "leg_touch", "reset_data", "Simulation",
+           "run_headless", "run_viewer", "write_video"]
 
 
 def pd_torque(spec: PolicySpec, action: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -37,26 +37,68 @@ def pd_torque(spec: PolicySpec, action: np.ndarray, q: np.ndarray, qd: np.ndarra
     return np.clip(tau, -spec.torque_limits, spec.torque_limits)
 
 
+def trunk_test_points(half_extents: np.ndarray, grid: tuple[int, int]) -> np.ndarray:
+    """The environment's base-contact test points of the trunk box, in the trunk frame.
+
+    A grid of ``nx x ny`` points over the box's underside (its corners included) and the box's 4
+    top corners: the points ``jaxloco.env`` tests against the terrain (``EnvConfig.
+    trunk_contact_grid``), in numpy.
+
+    Args:
+      half_extents: ``(3,)`` m, the trunk box's half sizes.
+      grid: ``(nx, ny)`` points along the box's x and y.
+
+    Returns:
+      ``(nx * ny + 4, 3)`` m.
+    """
+    hx, hy, hz = np.asarray(half_extents, np.float64)
+    nx, ny = grid
+    bottom = [[x, y, -hz] for x in np.linspace(-hx, hx, nx) for y in np.linspace(-hy, hy, ny)]
+    top = [[sx * hx, sy * hy, hz] for sx in (-1, 1) for sy in (-1, 1)]
+    return np.array(bottom + top)
+
+
 def fall_state(
     model: mujoco.MjModel, data: mujoco.MjData, index: WorldIndex, spec: PolicySpec
 ) -> str | None:
-    """Whether the robot has fallen, and why.
+    """Whether the robot has fallen, and why: the environment's termination, in C MuJoCo.
+
+    The tests of ``jaxloco.env``'s termination, so that a fall here is a failure of the
+    evaluation protocol there: a trunk test point (:func:`trunk_test_points`, the grid
+    ``spec.trunk_contact_grid``) below the terrain (the base contact), or a tilt beyond
+    ``max_tilt``. A hip or thigh touching the terrain is no fall (the environment does not end
+    an episode for it; training only penalises it): :func:`leg_touch` reports it.
 
     Args:
       model, data: the world (after a step or ``mj_forward``).
       index: the world's :class:`WorldIndex`.
-      spec: supplies ``max_tilt``.
+      spec: supplies ``max_tilt`` and ``trunk_contact_grid``.
 
     Returns:
-      ``None`` (standing), ``"trunk"`` (a corner of the trunk box below the terrain: the
-      environment's base contact), ``"hip"`` / ``"thigh"`` (a hip within its 4.6 cm radius or a
-      point of a thigh capsule within its radius of the terrain), or ``"tilt"`` (the base tilted
-      beyond ``max_tilt``).
+      ``None`` (standing), ``"trunk"`` (a trunk test point below the terrain) or ``"tilt"``
+      (the base tilted beyond ``max_tilt``).
     """
-    hx, hy, hz = index.trunk_half_extents
-    corners = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1)
-                        for sz in (-1, 1)])
-    W_corners = data.xpos[index.trunk_body] + corners @ data.xmat[index.trunk_body].reshape(3, 3).T
+    R = data.xmat[index.trunk_body].reshape(3, 3)
+    W_points = data.xpos[index.trunk_body] + trunk_test_points(
+        index.trunk_half_extents, spec.trunk_contact_grid) @ R.T
+    if np.any(W_points[:, 2] < terrain_heights(model, data, index, W_points[:, :2])):
+        return "trunk"
+    if math.acos(float(np.clip(R[2, 2], -1.0, 1.0))) > spec.max_tilt:
+        return "tilt"
+    return None
+
+
+def leg_touch(model: mujoco.MjModel, data: mujoco.MjData, index: WorldIndex) -> str | None:
+    """Whether a hip or a thigh touches the terrain (a diagnostic; no fall, see :func:`fall_state`).
+
+    Args:
+      model, data: the world (after a step or ``mj_forward``).
+      index: the world's :class:`WorldIndex`.
+
+    Returns:
+      ``None``, ``"hip"`` (a hip sphere within its radius of the terrain) or ``"thigh"`` (a point
+      of a thigh capsule, its ends or its centre, within its radius of the terrain).
+    """
     hips = data.geom_xpos[index.hip_geoms]
     r_hip = model.geom_size[index.hip_geoms, 0]
     th_c = data.geom_xpos[index.thigh_geoms]
@@ -64,18 +106,13 @@ def fall_state(
     half = model.geom_size[index.thigh_geoms, 1][:, None]
     thighs = np.concatenate([th_c - half * th_axis, th_c, th_c + half * th_axis])
     r_thigh = np.tile(model.geom_size[index.thigh_geoms, 0], 3)
-    points = np.concatenate([W_corners, hips, thighs])
-    ground = terrain_heights(model, data, index, points[:, :2])
-    gap = points[:, 2] - ground - np.concatenate([np.zeros(8), r_hip, r_thigh])
-    if np.any(gap[:8] < 0):
-        return "trunk"
-    if np.any(gap[8:12] < 0):
+    points = np.concatenate([hips, thighs])
+    gap = points[:, 2] - terrain_heights(model, data, index, points[:, :2]) - np.concatenate(
+        [r_hip, r_thigh])
+    if np.any(gap[:4] < 0):
         return "hip"
-    if np.any(gap[12:] < 0):
+    if np.any(gap[4:] < 0):
         return "thigh"
-    B_g = data.xmat[index.trunk_body].reshape(3, 3).T @ np.array([0.0, 0.0, -1.0])
-    if math.acos(float(np.clip(-B_g[2], -1.0, 1.0))) > spec.max_tilt:
-        return "tilt"
     return None
 
 
@@ -137,6 +174,7 @@ class Simulation:
         self.start_xy = qpos0[:, 0:2].copy()
         self.fell: list[str | None] = [None] * self.n
         self.fall_time = np.full(self.n, np.nan)
+        self.leg_touch: list[str | None] = [None] * self.n
         self.steps = 0
         self.stop_on_fall = stop_on_fall
 
@@ -169,6 +207,8 @@ class Simulation:
                 if why is not None or not np.all(np.isfinite(d.qpos)):
                     self.fell[i] = why or "non-finite"
                     self.fall_time[i] = (self.steps + 1) * spec.dt
+            if self.leg_touch[i] is None and self.fell[i] is None:
+                self.leg_touch[i] = leg_touch(self.model, d, idx)
         self.steps += 1
 
     def distances(self) -> np.ndarray:
@@ -178,7 +218,9 @@ class Simulation:
 
     def results(self) -> list[dict[str, Any]]:
         """Per robot: ``distance_m``, ``mean_speed_mps`` (distance over the time it walked),
-        ``fell`` (bool), ``fell_reason``, ``seconds`` (simulated, up to the fall)."""
+        ``fell`` (bool), ``fell_reason`` (:func:`fall_state`'s), ``leg_touch`` (the first
+        :func:`leg_touch` before any fall, or ``None``), ``seconds`` (simulated, up to the
+        fall), ``base_height_m``."""
         out = []
         for i, dist in enumerate(self.distances()):
             secs = float(self.fall_time[i]) if self.fell[i] else self.time
@@ -187,6 +229,7 @@ class Simulation:
                 "mean_speed_mps": float(dist / secs) if secs > 0 else 0.0,
                 "fell": self.fell[i] is not None,
                 "fell_reason": self.fell[i],
+                "leg_touch": self.leg_touch[i],
                 "seconds": secs,
                 "base_height_m": float(self.datas[i].qpos[2]),
             })

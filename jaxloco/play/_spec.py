@@ -33,6 +33,9 @@ class PolicySpec:
         ``thigh_length``, ``calf_length`` m.
       start_height: m, trunk height above the ground at spawn.
       max_tilt: rad, a larger tilt counts as a fall.
+      trunk_contact_grid: ``(nx, ny)`` the trunk's base-contact test points (the environment's
+        ``EnvConfig.trunk_contact_grid``; ``(5, 3)``, its default, for a ``policy.json`` written
+        before the key).
       joint_names, actuator_names: the 12 joints and actuators in order.
     """
 
@@ -61,6 +64,7 @@ class PolicySpec:
     calf_length: float
     start_height: float
     max_tilt: float
+    trunk_contact_grid: tuple[int, int]
     joint_names: tuple[str, ...]
     actuator_names: tuple[str, ...]
 
@@ -115,6 +119,7 @@ class PolicySpec:
             calf_length=float(g["calf_length"]),
             start_height=float(meta["start_height"]),
             max_tilt=float(meta["max_tilt"]),
+            trunk_contact_grid=tuple(int(n) for n in meta.get("trunk_contact_grid", (5, 3))),
             joint_names=tuple(meta["joint_names"]),
             actuator_names=tuple(meta["actuator_names"]),
         )

@@ -53,6 +53,10 @@ class WorldIndex:
       terrain_geom: geom id of ``terrain``; ``terrain_group`` its geom group.
       ray_top: m, world height above every terrain point (rays start there).
       hip_geoms, thigh_geoms: ``(4,)`` geom ids, FR, FL, RR, RL.
+      terrain_z: ``(nx, ny)`` m, world heights of the heightfield's nodes, x first (the layout of
+        ``jaxloco.terrain.TerrainGrid.heights``); ``(1, 1)`` the plane's height for a plane.
+      terrain_origin: ``(2,)`` m, world xy of node ``(0, 0)``; ``terrain_spacing``: ``(2,)`` m
+        between nodes along x and y.
     """
 
     qpos_adr: np.ndarray
@@ -65,6 +69,9 @@ class WorldIndex:
     ray_top: float
     hip_geoms: np.ndarray
     thigh_geoms: np.ndarray
+    terrain_z: np.ndarray
+    terrain_origin: np.ndarray
+    terrain_spacing: np.ndarray
 
     @property
     def geomgroup(self) -> np.ndarray:
@@ -105,6 +112,7 @@ def world_index(model: mujoco.MjModel, spec: PolicySpec) -> WorldIndex:
     if np.any(model.geom_group[robot_geoms] == group):
         raise ValueError(f"world_index: robot geoms share the terrain's geom group {group}")
     top = float(model.geom_pos[terrain, 2])
+    z, origin, spacing = _terrain_nodes(model, terrain)
     if model.geom_type[terrain] == mujoco.mjtGeom.mjGEOM_HFIELD:
         top += float(model.hfield_size[model.geom_dataid[terrain], 2])
     legs = ("FR", "FL", "RR", "RL")
@@ -119,4 +127,27 @@ def world_index(model: mujoco.MjModel, spec: PolicySpec) -> WorldIndex:
         ray_top=top + 1.0,
         hip_geoms=np.array([_name_id(model, obj.mjOBJ_GEOM, f"{leg}_hip") for leg in legs]),
         thigh_geoms=np.array([_name_id(model, obj.mjOBJ_GEOM, f"{leg}_thigh") for leg in legs]),
+        terrain_z=z,
+        terrain_origin=origin,
+        terrain_spacing=spacing,
     )
+
+
+def _terrain_nodes(model: mujoco.MjModel, terrain: int):
+    """``(z (nx, ny), origin (2,), spacing (2,))`` of the terrain geom's heightfield nodes in the
+    world (MuJoCo's layout is rows along y, columns along x: transposed here), or a plane's
+    height as one node."""
+    pos = model.geom_pos[terrain].astype(np.float64)
+    if model.geom_type[terrain] != mujoco.mjtGeom.mjGEOM_HFIELD:
+        return np.full((1, 1), pos[2]), pos[:2].copy(), np.ones(2)
+    if not np.allclose(model.geom_quat[terrain], [1.0, 0.0, 0.0, 0.0]):
+        raise ValueError("world_index: the terrain heightfield is rotated; expected it "
+                         "axis-aligned")
+    h = int(model.geom_dataid[terrain])
+    nrow, ncol = int(model.hfield_nrow[h]), int(model.hfield_ncol[h])
+    sx, sy, sz, _ = model.hfield_size[h].astype(np.float64)
+    adr = int(model.hfield_adr[h])
+    data = model.hfield_data[adr: adr + nrow * ncol].astype(np.float64).reshape(nrow, ncol)
+    z = pos[2] + sz * data.T
+    spacing = np.array([2 * sx / (ncol - 1), 2 * sy / (nrow - 1)])
+    return z, pos[:2] - np.array([sx, sy]), spacing

@@ -323,6 +323,9 @@ def build_world_model(
     Returns:
       ``(model, W_spawn (3,))``: the compiled ``MjModel`` (its ``home`` keyframe's base position
       is the spawn point) and the spawn point, m, world frame (tile centre, platform height).
+      MuJoCo's native convex collision (CCD) is off in it (``opt.disableflags`` has
+      ``mjDSBL_NATIVECCD``): the setting under which C MuJoCo's heightfield contacts agree with
+      the MJX training's (``jaxloco.play.player_model``, which the player applies to any world).
 
     Raises:
       ValueError: an unknown terrain or a level outside 0..9.
@@ -352,6 +355,7 @@ def build_world_model(
     model = robot.build_model(hfield_data=hf.data, hfield_size=hf.size, hfield_pos=hf.pos,
                               terrain_collision=meta["terrain_collision"], config=rc,
                               timestep=meta["sim_dt"])
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
     spawn = np.asarray(grid.tile_origins[0, 0], np.float64)
     key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOME_KEYFRAME)
     model.key_qpos[key, 0:3] = spawn + np.array([0.0, 0.0, meta["start_height"]])

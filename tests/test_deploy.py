@@ -201,6 +201,36 @@ def test_player_falls_where_the_environment_terminates():
     assert touches > 0  # legs touched the terrain where neither engine calls it a fall
 
 
+def test_player_contacts_keep_the_paper_policy_up_on_stairs_down():
+    """The paper's policy walks down stairs (level 3) in the player's C MuJoCo without a fall:
+    8 robots spawned across the platform, 6 s at 1 m/s. The player collides with MuJoCo's native
+    CCD off (``play.player_model``); with the native CCD, MuJoCo's default, the prism contacts
+    at the step edges push the feet sideways and 2 of these 8 robots tilted over
+    (docs/investigations/sim2sim_terrain.md), where MJX loses none."""
+    import mujoco
+
+    policy, meta = play.load_policy(ATTENTION)
+    model, spawn = export.build_world_model(meta, "stairs_down", 3, length_m=16.0)
+    native = int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
+    assert model.opt.disableflags & native  # the world a player builds carries the setting
+    spec = play.PolicySpec.from_metadata(meta)
+    index = play.world_index(model, spec)
+    rng = np.random.default_rng(0)
+    qpos0 = []
+    for _ in range(8):
+        d = mujoco.MjData(model)
+        play.reset_data(model, d, index, spec, spawn + np.array([*rng.uniform(-0.5, 0.5, 2), 0]))
+        qpos0.append(d.qpos.copy())
+    model.opt.disableflags &= ~native  # any world: the player turns the native CCD off itself
+    sim = play.Simulation(policy, spec, model, np.array(qpos0), np.array([1.0, 0.0, 0.0]))
+    assert sim.model.opt.disableflags & native and not model.opt.disableflags & native
+    for _ in range(300):
+        sim.step()
+    results = sim.results()
+    assert [r["fell_reason"] for r in results] == [None] * 8
+    assert np.mean([r["distance_m"] for r in results]) > 3.0  # down the stairs, not standing
+
+
 def test_flat_policy_walks_in_c_mujoco(tmp_path):
     out = tmp_path / "walk.json"
     subprocess.run([sys.executable, str(ROOT / "examples" / "play.py"), str(FLAT), "--headless",

@@ -17,17 +17,21 @@ One control step, as ``jaxloco.env`` does it in MJX:
    the JSON);
 2. the policy's action, clipped to ``+-action_clip``;
 3. ``substeps`` physics steps ``mujoco.mj_step``, each with the PD law ``tau = clip(kp (q_default
-   + action_scale a - q) - kd qd, -limit, limit)`` on the measured joints;
+   + action_scale a - q) - kd qd, -limit, limit)`` on the measured joints, in
+   :func:`player_model`'s copy of the world: MuJoCo's native CCD off (its heightfield contacts
+   then agree with MJX's; with the native CCD the same policy fell on stairs down where it walks
+   in MJX);
 4. the fall test (:func:`fall_state`), the environment's termination: a trunk test point (the
    grid of ``trunk_contact_grid`` points over the box's underside and its top corners,
    :func:`trunk_test_points`) below the terrain (the base contact), or a tilt beyond
    ``max_tilt``; a hip or thigh touching the terrain is recorded (:func:`leg_touch`), not a fall.
 
-Differences from the MJX environment (RESULTS.md, "Sim-to-sim"): the contacts are C MuJoCo's
-(on a heightfield one contact per overlapped cell, each with that cell's normal; MJX keeps at most
-four per geom pair, with upward normals), in float64 where MJX steps in float32. The observation
-and the fall test are the environment's. No domain randomization, noise or action delay (the
-evaluation's robot).
+Differences from the MJX environment (RESULTS.md, "Sim-to-sim";
+docs/investigations/sim2sim_terrain.md): the contacts are C MuJoCo's (on a heightfield one contact
+per overlapped cell prism, with libccd's penetration and the normal turned to the foot's centre;
+MJX keeps the deepest, at most four per geom pair, with upward normals), in float64 where MJX
+steps in float32. The observation and the fall test are the environment's. No domain
+randomization, noise or action delay (the evaluation's robot).
 
 The package's rooms: ``_spec`` (:class:`PolicySpec`, the numbers of ``policy.json``), ``_policy``
 (ONNX, a run, zeros), ``_world`` (the world and its ids), ``_observe`` (the numpy observation),
@@ -67,7 +71,7 @@ from jaxloco.play._run import (
 )
 from jaxloco.play._sim2sim import compare_with_mjx
 from jaxloco.play._spec import PolicySpec
-from jaxloco.play._world import WorldIndex, load_world, world_index
+from jaxloco.play._world import WorldIndex, load_world, player_model, world_index
 
 __all__ = [
     "PolicySpec",
@@ -76,6 +80,7 @@ __all__ = [
     "load_policy",
     "zero_policy",
     "load_world",
+    "player_model",
     "world_index",
     "quat_to_matrix",
     "yaw_of",

@@ -15,7 +15,7 @@ import numpy as np
 from jaxloco.play._observe import observe, terrain_heights, yaw_of
 from jaxloco.play._policy import Policy
 from jaxloco.play._spec import PolicySpec
-from jaxloco.play._world import WorldIndex, world_index
+from jaxloco.play._world import WorldIndex, player_model, world_index
 
 __all__ = ["pd_torque", "trunk_test_points", "fall_state", "leg_touch", "reset_data", "Simulation",
            "run_headless", "run_viewer", "write_video"]
@@ -144,7 +144,9 @@ class Simulation:
     """``N`` robots in one world, stepped in lockstep, one batched policy call per control step.
 
     Each robot has its own ``MjData`` (robots do not see each other). A robot that falls is
-    frozen (not stepped further) when ``stop_on_fall``.
+    frozen (not stepped further) when ``stop_on_fall``. The robots step in
+    :func:`player_model`'s copy of ``model`` (``self.model``): MuJoCo's native CCD off unless
+    ``native_ccd``.
 
     Args:
       policy: the :class:`Policy`.
@@ -153,14 +155,17 @@ class Simulation:
       qpos0: ``(N, nq)`` initial ``qpos`` (e.g. from :func:`reset_data` or an MJX reset).
       W_commands: ``(N, 3)`` stored commands (see :func:`observe`).
       stop_on_fall: freeze fallen robots.
+      native_ccd: collide with MuJoCo's native CCD, its default (see :func:`player_model`).
     """
 
     def __init__(self, policy: Policy, spec: PolicySpec, model: mujoco.MjModel,
-                 qpos0: np.ndarray, W_commands: np.ndarray, stop_on_fall: bool = True):
+                 qpos0: np.ndarray, W_commands: np.ndarray, stop_on_fall: bool = True,
+                 native_ccd: bool = False):
         qpos0 = np.atleast_2d(np.asarray(qpos0, np.float64))
         if qpos0.shape[1] != model.nq:
             raise ValueError(f"Simulation: argument 'qpos0' has shape {qpos0.shape}; expected "
                              f"(N, {model.nq})")
+        model = player_model(model, native_ccd)
         self.policy, self.spec, self.model = policy, spec, model
         self.index = world_index(model, spec)
         self.n = qpos0.shape[0]
@@ -239,7 +244,7 @@ class Simulation:
 def run_headless(
     policy: Policy, meta: dict, model: mujoco.MjModel, W_spawn: np.ndarray,
     command: Sequence[float] = (1.0, 0.0, 0.0), duration_s: float = 5.0,
-    on_frame: Callable[[mujoco.MjData], None] | None = None,
+    on_frame: Callable[[mujoco.MjData], None] | None = None, native_ccd: bool = False,
 ) -> dict[str, Any]:
     """One robot, spawned facing +x at ``W_spawn``, a fixed command for ``duration_s``.
 
@@ -250,6 +255,7 @@ def run_headless(
         mode; the robot faces +x at the start, so ``(1, 0, 0)`` is straight ahead).
       duration_s: s simulated (the run stops early if the robot falls).
       on_frame: called with the robot's ``MjData`` after each control step (video).
+      native_ccd: collide with MuJoCo's native CCD (see :func:`player_model`).
 
     Returns:
       :meth:`Simulation.results`' dict with ``command``, ``policy``, ``backend`` and
@@ -264,7 +270,8 @@ def run_headless(
     index = world_index(model, spec)
     d = mujoco.MjData(model)
     reset_data(model, d, index, spec, W_spawn)
-    sim = Simulation(policy, spec, model, d.qpos[None].copy(), np.asarray(command)[None])
+    sim = Simulation(policy, spec, model, d.qpos[None].copy(), np.asarray(command)[None],
+                     native_ccd=native_ccd)
     t0 = time.perf_counter()
     for _ in range(int(round(duration_s / spec.dt))):
         sim.step()
@@ -291,7 +298,7 @@ _KEY_STOP = 269  # end: stop
 
 
 def run_viewer(policy: Policy, meta: dict, model: mujoco.MjModel, W_spawn: np.ndarray,
-               command: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+               command: Sequence[float] = (0.0, 0.0, 0.0), native_ccd: bool = False) -> None:
     """MuJoCo's passive viewer, real time, velocity commands from the keyboard.
 
     Keys: up / down arrow: forward speed +-0.1 m/s; page up / page down: sideways +-0.1 m/s;
@@ -303,6 +310,7 @@ def run_viewer(policy: Policy, meta: dict, model: mujoco.MjModel, W_spawn: np.nd
       policy, meta: from :func:`load_policy`.
       model, W_spawn: from :func:`load_world`.
       command: ``(3,)`` the starting command, robot frame (m/s, m/s, rad/s).
+      native_ccd: collide with MuJoCo's native CCD (see :func:`player_model`).
     """
     import mujoco.viewer
 
@@ -322,7 +330,8 @@ def run_viewer(policy: Policy, meta: dict, model: mujoco.MjModel, W_spawn: np.nd
     d0 = mujoco.MjData(model)
     reset_data(model, d0, index, spec, W_spawn)
     sim = Simulation(policy, spec, model, d0.qpos[None].copy(), np.zeros((1, 3)),
-                     stop_on_fall=False)
+                     stop_on_fall=False, native_ccd=native_ccd)
+    model = sim.model
     with mujoco.viewer.launch_passive(model, sim.datas[0], key_callback=on_key) as viewer:
         viewer.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
         viewer.cam.trackbodyid = index.trunk_body

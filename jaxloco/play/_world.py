@@ -3,6 +3,7 @@ its joints, actuators and geoms looked up by name (numpy, no JAX)."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import numpy as np
 from jaxloco import export
 from jaxloco.play._spec import PolicySpec
 
-__all__ = ["load_world", "WorldIndex", "world_index"]
+__all__ = ["load_world", "player_model", "WorldIndex", "world_index"]
 
 
 def load_world(
@@ -40,6 +41,36 @@ def load_world(
         return model, spawn
     length = {} if length_m is None else {"length_m": length_m}
     return export.build_world_model(meta, terrain, level, **length)
+
+
+def player_model(model: mujoco.MjModel, native_ccd: bool = False) -> mujoco.MjModel:
+    """A copy of ``model`` with the collision setting the player runs: MuJoCo's native
+    convex-collision (CCD) off, so that heightfield contacts go through libccd and MuJoCo fixes
+    each sphere contact's normal to point at the sphere's centre.
+
+    C MuJoCo collides a sphere with every heightfield prism it overlaps. With its native CCD
+    (MuJoCo's default) the normal of each prism contact is the penetration direction of that
+    prism, often through one of its side walls: at step edges a foot gets several contacts
+    pushing sideways and along the edge, and a foot sunk deep at a cell boundary is held by
+    horizontal normals only. MJX (``impl="jax"``) keeps the deepest prism contacts and replaces
+    sideways normals by the prism's top normal. The policy is trained in MJX: on stairs down
+    (level 3, 24 robots, 10 s) 9 robots fell with the native CCD, 8 of them tilted over, where
+    MJX lost none; with this setting none fell; on discrete obstacles (level 3, 48 robots) 85 %
+    fell against MJX's 29 % and this setting's 31 % (docs/investigations/sim2sim_terrain.md).
+
+    Args:
+      model: the world (not modified).
+      native_ccd: keep MuJoCo's native CCD (its default collision).
+
+    Returns:
+      The copy, ``opt.disableflags`` with ``mjDSBL_NATIVECCD`` set (or cleared with
+      ``native_ccd``).
+    """
+    out = copy.deepcopy(model)
+    bit = int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
+    out.opt.disableflags = (out.opt.disableflags & ~bit) if native_ccd else (
+        out.opt.disableflags | bit)
+    return out
 
 
 @dataclasses.dataclass(frozen=True)

@@ -42,6 +42,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--json", type=Path, help="write the headless result here")
     p.add_argument("--video", type=Path, help="headless: also render a .gif or .mp4")
     p.add_argument("--zero", action="store_true", help="replace the policy by zero actions")
+    p.add_argument("--native-ccd", action="store_true",
+                   help="collide with MuJoCo's native CCD, its default (the player turns it off: "
+                        "jaxloco.play.player_model)")
     return p.parse_args(argv)
 
 
@@ -78,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
         if not os.environ.get("DISPLAY") and sys.platform.startswith("linux"):
             print("error: no display for the viewer; use --headless", file=sys.stderr)
             return 2
-        play.run_viewer(policy, meta, model, spawn, command or (0.0, 0.0, 0.0))
+        play.run_viewer(policy, meta, model, spawn, command or (0.0, 0.0, 0.0),
+                        native_ccd=args.native_ccd)
         return 0
     frames, on_frame, every = [], None, 2  # 25 frames per second at 50 Hz control
     if args.video is not None:
@@ -92,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
             count[0] += 1
 
     result = play.run_headless(policy, meta, model, spawn, command or (1.0, 0.0, 0.0),
-                               args.duration, on_frame=on_frame)
+                               args.duration, on_frame=on_frame, native_ccd=args.native_ccd)
     result.update(terrain=args.terrain, level=args.level)
     text = json.dumps(result, indent=1)
     print(text)

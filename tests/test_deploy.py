@@ -271,3 +271,49 @@ def test_bad_policy_path_names_the_argument(tmp_path):
         play.load_policy(tmp_path / "nothing-here")
     with pytest.raises(ValueError, match="argument 'meta'"):
         play.PolicySpec.from_metadata({"format": "something else"})
+
+
+def test_sim2sim_grid_writes_one_row_per_cell(tmp_path, monkeypatch, capsys):
+    """``examples/sim2sim.py --terrains ... --levels ...`` runs one ``play.compare_grid`` for the
+    whole grid and writes a table and one CSV row per cell (the simulation is faked here; the
+    engines are checked above)."""
+    import csv
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("sim2sim_example",
+                                                  ROOT / "examples" / "sim2sim.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    calls = []
+
+    def fake_grid(run, c_policy, *, terrains, levels, on_cell, **settings):
+        calls.append((list(terrains), list(levels), settings))
+        rows = []
+        for t in terrains:
+            for lv in levels:
+                row = {"terrain": t, "level": lv, "num_robots": settings["num_robots"],
+                       "seed": settings["seed"], "duration_s": settings["duration_s"],
+                       "velocity": 1.0, "native_ccd": settings["native_ccd"],
+                       "c_policy_backend": "jax",
+                       "mjx": {"success": 0.5, "fell": 0.25, "distance_m": 4.0, "wall_s": 1.0},
+                       "mujoco": {"success": 0.375, "fell": 0.5, "distance_m": 3.0,
+                                  "fall_reasons": {"tilt": 3, "trunk": 1},
+                                  "leg_touches": {"thigh": 2}, "wall_s": 2.0}}
+                on_cell(row)
+                rows.append(row)
+        return rows
+
+    monkeypatch.setattr(example.play, "compare_grid", fake_grid)
+    out = tmp_path / "grid.csv"
+    assert example.main(["run", "--terrains", "stairs_up", "stones", "--levels", "0", "9",
+                         "--num-robots", "8", "--seed", "2", "--csv", str(out)]) == 0
+    assert calls == [(["stairs_up", "stones"], [0, 9],
+                      {"num_robots": 8, "duration_s": 20.0, "velocity": 1.0, "seed": 2,
+                       "native_ccd": False})]
+    rows = list(csv.DictReader(out.open()))
+    assert [(r["terrain"], r["level"]) for r in rows] == [
+        ("stairs_up", "0"), ("stairs_up", "9"), ("stones", "0"), ("stones", "9")]
+    assert list(rows[0]) == list(example.CSV_COLUMNS)
+    assert rows[0]["mujoco_fall_reasons"] == "tilt:3;trunk:1" and rows[0]["mjx_fell"] == "0.25"
+    table = capsys.readouterr().out
+    assert "| stones | 9 | 8 | 50.0 | 25.0 | 4.00 | 37.5 | 50.0 | 3.00 | tilt:3;trunk:1 |" in table

@@ -36,7 +36,7 @@ randomization, noise or action delay (the evaluation's robot).
 The package's rooms: ``_spec`` (:class:`PolicySpec`, the numbers of ``policy.json``), ``_policy``
 (ONNX, a run, zeros), ``_world`` (the world and its ids), ``_observe`` (the numpy observation),
 ``_run`` (the PD law, falls, :class:`Simulation`, headless, viewer, video), ``_sim2sim``
-(:func:`compare_with_mjx`).
+(:func:`compare_with_mjx`, :func:`compare_grid`).
 
 Example::
 
@@ -69,7 +69,7 @@ from jaxloco.play._run import (
     trunk_test_points,
     write_video,
 )
-from jaxloco.play._sim2sim import compare_with_mjx
+from jaxloco.play._sim2sim import compare_grid, compare_with_mjx
 from jaxloco.play._spec import PolicySpec
 from jaxloco.play._world import WorldIndex, load_world, player_model, world_index
 
@@ -98,6 +98,7 @@ __all__ = [
     "run_viewer",
     "write_video",
     "compare_with_mjx",
+    "compare_grid",
 ]
 
 # The world an export carries is the export's (jaxloco.export); the old paths warn.

@@ -10,27 +10,35 @@ One control step, as ``jaxloco.env`` does it in MJX:
 
 1. the observation, in numpy, from ``MjData`` (:func:`observe`): base velocities and projected
    gravity from ``qpos``/``qvel``, the command in the yaw frame, joint angles and velocities, the
-   last action; the 17 x 11 height scan by **ray casting** (``mujoco.mj_ray``, vertical rays
-   against the terrain geom only) at the scan points in the yaw frame; the foot position map from
-   **forward kinematics of the measured joint angles** (the legs' geometry in the JSON);
+   last action; the 17 x 11 height scan at the scan points in the yaw frame, **interpolated
+   bilinearly between the heightfield's nodes** as the environment samples its height array
+   (:func:`terrain_heights`; vertical ``mujoco.mj_ray`` casts are its other method); the foot
+   position map from **forward kinematics of the measured joint angles** (the legs' geometry in
+   the JSON);
 2. the policy's action, clipped to ``+-action_clip``;
 3. ``substeps`` physics steps ``mujoco.mj_step``, each with the PD law ``tau = clip(kp (q_default
-   + action_scale a - q) - kd qd, -limit, limit)`` on the measured joints;
-4. the fall test (:func:`fall_state`): a corner of the trunk box below the terrain (the
-   environment's base contact), a hip or thigh closer to the terrain than its radius, or a tilt
-   beyond ``max_tilt``.
+   + action_scale a - q) - kd qd, -limit, limit)`` on the measured joints, in
+   :func:`player_model`'s copy of the world: MuJoCo's native CCD off (its heightfield contacts
+   then agree with MJX's; with the native CCD the same policy fell on stairs down where it walks
+   in MJX);
+4. the fall test (:func:`fall_state`), the environment's termination: a trunk test point (the
+   grid of ``trunk_contact_grid`` points over the box's underside and its top corners,
+   :func:`trunk_test_points`) below the terrain (the base contact), or a tilt beyond
+   ``max_tilt``; a hip or thigh touching the terrain is recorded (:func:`leg_touch`), not a fall.
 
-Differences from the MJX environment (RESULTS.md, "Sim-to-sim"): the contacts are C MuJoCo's
-(on a heightfield one contact per overlapped cell, each with that cell's normal; MJX keeps at most
-four per geom pair, with upward normals), and the scan reads MuJoCo's triangulated surface where
-the environment interpolates its height array bilinearly (the same on flat ground and on flat
-tops). No domain randomization, noise or action delay (the evaluation's robot).
+Differences from the MJX environment (RESULTS.md, "Sim-to-sim";
+docs/investigations/sim2sim_terrain.md): the contacts are C MuJoCo's (on a heightfield one contact
+per overlapped cell prism, with libccd's penetration and the normal turned to the foot's centre;
+MJX keeps the deepest, at most four per geom pair, with upward normals), in float64 where MJX
+steps in float32. The observation and the fall test are the environment's. No domain
+randomization, noise or action delay (the evaluation's robot).
 
 The package's rooms: ``_spec`` (:class:`PolicySpec`, the numbers of ``policy.json``), ``_policy``
 (ONNX, a run, zeros), ``_world`` (the world and its ids), ``_observe`` (the numpy observation),
 ``_run`` (the PD law, falls, :class:`Simulation`, headless, viewer, video), ``_sim2sim``
-(:func:`compare_with_mjx`), ``_web`` (the browser viewer: :class:`Player`, :class:`WebViewer`,
-:func:`run_web`; needs the ``viewer`` extra, viser, imported only when a viewer is made).
+(:func:`compare_with_mjx`, :func:`compare_grid`), ``_web`` (the browser viewer: :class:`Player`,
+:class:`WebViewer`, :func:`run_web`; needs the ``viewer`` extra, viser, imported only when a
+viewer is made).
 
 Example::
 
@@ -55,16 +63,18 @@ from jaxloco.play._policy import Policy, load_policy, zero_policy
 from jaxloco.play._run import (
     Simulation,
     fall_state,
+    leg_touch,
     pd_torque,
     reset_data,
     run_headless,
     run_viewer,
+    trunk_test_points,
     write_video,
 )
-from jaxloco.play._sim2sim import compare_with_mjx
+from jaxloco.play._sim2sim import compare_grid, compare_with_mjx
 from jaxloco.play._spec import PolicySpec
 from jaxloco.play._web import Player, SceneFrame, WebViewer, run_web, scene_frame
-from jaxloco.play._world import WorldIndex, load_world, world_index
+from jaxloco.play._world import WorldIndex, load_world, player_model, world_index
 
 __all__ = [
     "PolicySpec",
@@ -73,6 +83,7 @@ __all__ = [
     "load_policy",
     "zero_policy",
     "load_world",
+    "player_model",
     "world_index",
     "quat_to_matrix",
     "yaw_of",
@@ -81,7 +92,9 @@ __all__ = [
     "terrain_heights",
     "observe",
     "pd_torque",
+    "trunk_test_points",
     "fall_state",
+    "leg_touch",
     "reset_data",
     "Simulation",
     "run_headless",
@@ -93,6 +106,7 @@ __all__ = [
     "scene_frame",
     "WebViewer",
     "run_web",
+    "compare_grid",
 ]
 
 # The world an export carries is the export's (jaxloco.export); the old paths warn.

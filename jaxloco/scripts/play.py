@@ -53,6 +53,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--port", type=int, default=8080, help="--web: port (default 8080)")
     p.add_argument("--host", default="0.0.0.0",
                    help="--web: interface (default 0.0.0.0; 127.0.0.1 for this machine only)")
+    p.add_argument("--native-ccd", action="store_true",
+                   help="collide with MuJoCo's native CCD, its default (the player turns it off: "
+                        "jaxloco.play.player_model)")
     return p.parse_args(argv)
 
 
@@ -91,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
         if not os.environ.get("DISPLAY") and sys.platform.startswith("linux"):
             print("error: no display for the viewer; use --headless", file=sys.stderr)
             return 2
-        play.run_viewer(policy, meta, model, spawn, command or (0.0, 0.0, 0.0))
+        play.run_viewer(policy, meta, model, spawn, command or (0.0, 0.0, 0.0),
+                        native_ccd=args.native_ccd)
         return 0
     frames, on_frame, every = [], None, 2  # 25 frames per second at 50 Hz control
     if args.video is not None:
@@ -105,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
             count[0] += 1
 
     result = play.run_headless(policy, meta, model, spawn, command or (1.0, 0.0, 0.0),
-                               args.duration, on_frame=on_frame)
+                               args.duration, on_frame=on_frame, native_ccd=args.native_ccd)
     result.update(terrain=args.terrain, level=args.level)
     text = json.dumps(result, indent=1)
     print(text)

@@ -39,6 +39,17 @@ class HField(NamedTuple):
     data: np.ndarray
 
 
+def _half_extent(n: int, s: float) -> float:
+    """``(n - 1) s / 2``, m, rounded up by ulps until MuJoCo's node spacing ``2 half / (n - 1)``
+    is not below ``s`` in float64: MJX sizes the patch of cells it collides a geom with as
+    ``ceil(2 r / spacing) + 1`` per axis, so a spacing one ulp short of 2 cm would give a 2 cm
+    foot 4 x 4 cells instead of 3 x 3 (1.8 x the prisms); the surface moves by < 1e-15 m."""
+    half = (n - 1) * s / 2
+    while 2 * half / (n - 1) < s:
+        half = float(np.nextafter(half, np.inf))
+    return half
+
+
 def to_hfield(grid: TerrainGrid, *, base_depth: float = 1.0) -> HField:
     """The grid as a MuJoCo heightfield (host function).
 
@@ -55,7 +66,7 @@ def to_hfield(grid: TerrainGrid, *, base_depth: float = 1.0) -> HField:
     lo, hi = float(h.min()), float(h.max())
     span = hi - lo if hi > lo else 1.0
     s = grid.horizontal_scale
-    half = np.array([(nx - 1) * s / 2, (ny - 1) * s / 2])
+    half = np.array([_half_extent(nx, s), _half_extent(ny, s)])
     origin = np.asarray(grid.origin_xy, np.float64)
     return HField(
         nrow=ny,
@@ -95,7 +106,7 @@ def add_hfield_to_spec(spec, hfield: HField, *, name: str = "terrain", **geom_at
         nrow=hfield.nrow,
         ncol=hfield.ncol,
         size=[float(v) for v in hfield.size],
-        userdata=hfield.data.reshape(-1).tolist(),
+        userdata=hfield.data.reshape(-1),
     )
     geom = spec.worldbody.add_geom(
         name=name,
@@ -120,7 +131,7 @@ def hfield_mjcf(hfield: HField, *, name: str = "terrain") -> tuple[str, str]:
     Returns:
       ``(asset_xml, geom_xml)``.
     """
-    size = " ".join(f"{v:.9g}" for v in hfield.size)
+    size = " ".join(f"{v:.17g}" for v in hfield.size)  # all digits: _half_extent's ulps
     pos = " ".join(f"{v:.9g}" for v in hfield.pos)
     asset = f'<hfield name="{name}" nrow="{hfield.nrow}" ncol="{hfield.ncol}" size="{size}"/>'
     geom = f'<geom name="{name}" type="hfield" hfield="{name}" pos="{pos}"/>'

@@ -187,7 +187,7 @@ def build_model(
         asset.name = "terrain"
         asset.nrow, asset.ncol = data.shape
         asset.size = size.tolist()
-        asset.userdata = data.ravel().tolist()
+        asset.userdata = data.ravel()  # a numpy array: no Python list of ~10^7 floats
         terrain.type = mujoco.mjtGeom.mjGEOM_HFIELD
         terrain.hfieldname = "terrain"
         terrain.pos = pos.tolist()

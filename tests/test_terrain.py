@@ -746,3 +746,22 @@ def test_terrain_reexports_every_public_name_of_its_stages_and_each_constant_is_
             assert documented, f"{stage}.{name}: constant without a docstring"
             seen[name] = stage
     assert set(T.__all__) == set(seen) | {"update_levels"}
+
+
+@pytest.mark.parametrize("nodes", [201, 4900, 6500])
+def test_mjx_collides_a_foot_with_3x3_cells_at_2cm(nodes):
+    # MJX collides a 2 cm foot with ceil(2 r / spacing) + 1 cells per axis; to_hfield rounds the
+    # half extents up by ulps so that the spacing MuJoCo derives is not one ulp short of 2 cm,
+    # which made the training grid's 6500 nodes 4 cells (1.8 x the prisms).
+    from mujoco.mjx._src import collision_driver
+
+    from jaxloco import robot
+
+    h = np.zeros((nodes, 3), np.float32)
+    h[0, 0] = 1.0
+    hf = T.to_hfield(T.grid_from_heights(h, horizontal_scale=0.02))
+    assert 2 * hf.size[0] / (nodes - 1) >= 0.02
+    assert hf.size[0] == pytest.approx((nodes - 1) * 0.02 / 2)
+    model = robot.build_model(hfield_data=hf.data, hfield_size=hf.size, hfield_pos=hf.pos)
+    patches = {k.subgrid_size for k in collision_driver._geom_groups(model) if k.subgrid_size}
+    assert {int(a) for a, _ in patches} == {math.ceil(0.04 / 0.02 - 1e-9) + 1}

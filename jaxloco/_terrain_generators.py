@@ -67,8 +67,8 @@ class TileSpec:
     Attributes:
       tile_size: m, side of the square tile, a whole multiple (>= 2) of ``horizontal_scale``
         (legged_gym: 8).
-      horizontal_scale: m, node spacing ``s``; the tile has ``n = tile_size / horizontal_scale``
-        nodes per side (``jaxloco.terrain``'s "Resolution").
+      horizontal_scale: m, node spacing ``s`` (2 cm, ``jaxloco.terrain``'s "Pits as built");
+        the tile has ``n = tile_size / horizontal_scale`` nodes per side.
       platform_size: m, side of the flat spawn platform at the tile's centre, rounded to whole
         cells, at least one cell and at most the tile (legged_gym: 3).
       pit_depth: m, depth of the sparse terrains' pits below the platform.
@@ -83,7 +83,7 @@ class TileSpec:
     """
 
     tile_size: float = 8.0
-    horizontal_scale: float = 0.05
+    horizontal_scale: float = 0.02
     platform_size: float = 3.0
     pit_depth: float = 1.0
 
@@ -249,10 +249,83 @@ def _stairs_index(t: _Tile, step_width: float) -> jax.Array:
     return jnp.minimum(_edge_distance(t) // w, t.p0 // w)
 
 
+def _gap_nodes(gap: jax.Array, s: float, narrow_gap: float) -> tuple[jax.Array, jax.Array]:
+    """The low nodes of a gap ``gap`` m wide between two high features, and whether it is a notch.
+
+    MuJoCo opens a run of ``k`` low nodes between high ones ``(k + 1)`` cells wide at the top (its
+    walls slope over one cell), so a gap of ``c = cells(gap)`` cells gets ``c - 1`` nodes and the
+    high feature beside it one node more than its own cells: the opening and the feature's flat
+    top are then both the nominal within half a cell. A gap narrower than ``narrow_gap`` (a foot
+    cannot enter it), or one that rounds to fewer than two cells (no node to spare: one node opens
+    two cells), is a notch: at least one node, laid shallow by the generator (traceable).
+
+    Returns:
+      ``(nodes, notch)``: int32 ``>= 1``, bool.
+    """
+    c = _cells(gap, s, 1)
+    return jnp.maximum(c - 1, 1), (jnp.asarray(gap) < narrow_gap) | (c < 2)
+
+
+def _notch_reach(s: float, narrow_gap: float) -> int:
+    """Nodes from a notch node to its nearest high node (at least 1): a notch has at most
+    ``max(1, cells(narrow_gap) - 1)`` nodes across."""
+    return max(1, math.ceil((max(1, _static_cells(narrow_gap, s, 1) - 1)) / 2))
+
+
+def _check_notch(fn: str, narrow_gap: float, narrow_gap_depth: float) -> None:
+    v = _validate.real(fn, "narrow_gap", narrow_gap)
+    if not (v >= 0 and math.isfinite(v)):
+        raise ValueError(f"{fn}: argument 'narrow_gap' must be >= 0 and finite; got {narrow_gap!r}")
+    _validate.finite_positive(fn, "narrow_gap_depth", narrow_gap_depth)
+
+
+def _shallow_floor(
+    high: jax.Array, top: jax.Array, notch: jax.Array, depth: float, floor: jax.Array, reach: int
+) -> jax.Array:
+    """``(n, n)`` m: ``top`` on the high nodes, the floor of the low ones elsewhere: ``depth``
+    below the lowest high top within ``reach`` nodes (Chebyshev) where ``notch`` (a bool, traced,
+    scalar or ``(n, n)``), else (or with no high node that near) ``floor`` (scalar or ``(n, n)``).
+    """
+    w = 2 * reach + 1
+    lowest = jax.lax.reduce_window(
+        jnp.where(high, top, jnp.inf), jnp.inf, jax.lax.min, (w, w), (1, 1), "SAME"
+    )
+    shallow = jnp.where(jnp.isfinite(lowest), lowest - depth, floor)
+    return jnp.where(high, top, jnp.where(notch, shallow, floor))
+
+
+def _run_lengths(low: jax.Array, axis: int) -> jax.Array:
+    """``(n, n)`` int: along ``axis``, the length of the run of low nodes each low node lies in,
+    bounded by high nodes or the tile's edge."""
+    n = low.shape[axis]
+    idx = jnp.arange(n)[:, None] if axis == 0 else jnp.arange(n)[None, :]
+    idx = jnp.broadcast_to(idx, low.shape)
+    last = jax.lax.cummax(jnp.where(low, -1, idx), axis=axis)
+    after = jax.lax.cummin(jnp.where(low, n, idx), axis=axis, reverse=True)
+    return after - last - 1
+
+
+def _cut_gaps(t: _Tile, low: jax.Array, k: jax.Array, platform: bool = True) -> jax.Array:
+    """``(n, n)`` bool: the low nodes of gaps cut by the platform (where it is high, with
+    ``platform``) or by the tile's edge, which would open narrower than their kind, down to a
+    one-node V at the seam between two tiles each made alone: low nodes in a run shorter than
+    ``k`` nodes (traced, scalar or ``(n, n)``) along either axis, the platform and the world
+    beyond the tile's edge counting as high (twice, for the runs a first fill cuts). The
+    generators raise them (to the ground, the platform's level, or the feature's top)."""
+    cut = jnp.zeros(low.shape, bool)
+    for _ in range(2):
+        free = low & ~cut & ~(_platform_mask(t) if platform else False)
+        short = (_run_lengths(free, 0) < k) | (_run_lengths(free, 1) < k)
+        cut = cut | (free & short)
+    return cut
+
+
 class _Lattice(NamedTuple):
     on: jax.Array  # (n, n) bool: node on a stone
     top: jax.Array  # (n, n) m: the node's stone's top above the platform (also off stones)
     ring: jax.Array  # (n, n) int: lattice Chebyshev distance of that stone from the centre
+    gap_nodes: jax.Array  # () int: low nodes across a gap
+    notch: jax.Array  # () bool: the gaps are notches (``_gap_nodes``)
 
 
 def _lattice_half(t: _Tile, size: Ramp, gap: Ramp) -> int:
@@ -274,13 +347,17 @@ def _stone_lattice(
     gap: Ramp,
     shift: Ramp,
     height: Ramp,
+    narrow_gap: float,
 ) -> _Lattice:
     """Square stones on a lattice whose rows (bands along x) are offset along y; the uniforms
-    have the shapes ``_lattice_shapes(_lattice_half(t, size, gap))``."""
-    ns = _cells(_lerp(size, d), t.s, 1)
-    ng = _cells(_lerp(gap, d), t.s, 1)
+    have the shapes ``_lattice_shapes(_lattice_half(t, size, gap))``. The pitch is the cells of
+    size plus gap; a gap has ``_gap_nodes`` low nodes and a stone the rest, so that both the
+    stone's flat top and the gap's opening are the nominal within half a cell."""
+    g = _lerp(gap, d)
+    pitch = _cells(_lerp(size, d), t.s, 1) + _cells(g, t.s, 1)
+    ng, notch = _gap_nodes(g, t.s, narrow_gap)
+    ns = pitch - ng
     nsh = _cells(_lerp(shift, d), t.s, 0)
-    pitch = ns + ng
     half = (u_shift.shape[0] - 1) // 2
     shifts = _randint(u_shift, -nsh, nsh)
     tops = _signed(u_top) * _lerp(height, d)
@@ -295,7 +372,20 @@ def _stone_lattice(
     on_y = (jj - col * pitch) < ns
     col_ix = jnp.clip(col + half, 0, 2 * half)
     ring = jnp.maximum(jnp.abs(row)[:, None], jnp.abs(col))
-    return _Lattice(on_x[:, None] & on_y, tops[row_ix[:, None], col_ix], ring)
+    return _Lattice(on_x[:, None] & on_y, tops[row_ix[:, None], col_ix], ring, ng, notch)
+
+
+def _on_stones(
+    t: _Tile, lat: _Lattice, top: jax.Array, depth: float, pit: float | jax.Array, reach: int,
+    ground: float | jax.Array = 0.0,
+) -> jax.Array:
+    """``(n, n)`` m: ``top`` on the stones, the pit (height ``pit``, scalar or ``(n, n)``) between
+    them, or where the gaps are notches ``depth`` below the lowest stone top within ``reach``
+    nodes (``_shallow_floor``); gaps cut by the platform or the tile's edge lie at ``ground``
+    (``_cut_gaps``), before the platform is laid."""
+    cut = _cut_gaps(t, ~lat.on, lat.gap_nodes)
+    h = _shallow_floor(lat.on, top, lat.notch, depth, jnp.broadcast_to(pit, top.shape), reach)
+    return jnp.where(cut, ground, h)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -508,11 +598,13 @@ def stones(
 ) -> jax.Array:
     """The paper's stepping stones (its table by default; ``jaxloco.terrain`` has our reading).
 
-    Square stones ``size`` m wide, ``gap`` m apart (both rounded half up to whole cells, the gap
-    to at least one), rows along y offset by whole cells uniform in ``[-shift, shift]``, tops
-    uniform in ``[-height, height]``, over a pit at ``-tile.pit_depth``; a gap narrower than
-    ``narrow_gap`` (before rounding) is only ``narrow_gap_depth`` deep (``jaxloco.terrain``'s
-    "Narrow gaps").
+    Square stones whose flat tops are ``size`` m wide, ``gap`` m apart at the top (both rounded
+    half up to whole cells as MuJoCo builds them: a gap has one node fewer than its cells, a
+    stone one more; ``jaxloco.terrain``'s "Pits as built"), rows along y offset by whole cells
+    uniform in ``[-shift, shift]``, tops uniform in ``[-height, height]``, over a pit at
+    ``-tile.pit_depth``; a gap narrower than ``narrow_gap`` (before rounding), or one that rounds
+    to less than two cells, is a notch only ``narrow_gap_depth`` deep; gaps the platform or the
+    tile's edge would cut are filled.
 
     Args:
       key: PRNG key of the tile's random draws.
@@ -529,28 +621,15 @@ def stones(
       ``(n, n)`` heights, m.
 
     Example:
-      >>> h = stones(jax.random.key(0), 9 / 9)  # level 9: 8-cell stones, 4-cell gaps at 5 cm
+      >>> h = stones(jax.random.key(0), 9 / 9)  # level 9 at 2 cm: 21-node stones, 9-node gaps
     """
     t = _tile("stones", tile)
+    _check_notch("stones", narrow_gap, narrow_gap_depth)
     d = _clip_difficulty(difficulty)
     u_shift, u_top = _draw(key, *_lattice_shapes(_lattice_half(t, size, gap)))
-    lat = _stone_lattice(u_shift, u_top, t, d, size, gap, shift, height)
-    narrow = _lerp(gap, d) < narrow_gap
-    return _with_platform(t, _on_stones(lat.on, lat.top, narrow, narrow_gap_depth, -tile.pit_depth))
-
-
-def _on_stones(
-    on: jax.Array, top: jax.Array, narrow: jax.Array, depth: float, pit: float | jax.Array
-) -> jax.Array:
-    """``(n, n)`` m: ``top`` on the stones (``on``), the floor of the gaps elsewhere: ``depth``
-    below the lowest stone top in each node's 3 x 3 neighbourhood where ``narrow`` (a traced
-    bool), else (or with no stone around) the pit at height ``pit`` (scalar or ``(n, n)``, m).
-    """
-    lowest = jax.lax.reduce_window(
-        jnp.where(on, top, jnp.inf), jnp.inf, jax.lax.min, (3, 3), (1, 1), "SAME"
-    )
-    shallow = jnp.where(jnp.isfinite(lowest), lowest - depth, pit)
-    return jnp.where(on, top, jnp.where(narrow, shallow, pit))
+    lat = _stone_lattice(u_shift, u_top, t, d, size, gap, shift, height, narrow_gap)
+    reach = _notch_reach(t.s, narrow_gap)
+    return _with_platform(t, _on_stones(t, lat, lat.top, narrow_gap_depth, -tile.pit_depth, reach))
 
 
 @_accepts_tile_keywords
@@ -563,8 +642,11 @@ def small_stones(
     gap: Ramp = (0.05, 0.15),
     shift: Ramp = (0.0, 0.05),
     height: Ramp = (0.01, 0.05),
+    narrow_gap: float = 0.04,
+    narrow_gap_depth: float = 0.01,
 ) -> jax.Array:
-    """OOD: ``stones`` with smaller, denser stones (``jaxloco.terrain``'s table).
+    """OOD: ``stones`` with smaller, denser stones (``jaxloco.terrain``'s table); narrow gaps as
+    ``stones``'s.
 
     Args:
       key: PRNG key of the tile's random draws.
@@ -574,15 +656,20 @@ def small_stones(
       gap: m, gap between stones.
       shift: m, the largest row offset.
       height: m, half-range of the stone tops.
+      narrow_gap: m, gaps narrower than this are shallow, not pits (as ``stones``; the default
+        gaps are all wider).
+      narrow_gap_depth: m, depth of a narrow gap below the lowest stone top around it.
 
     Returns:
       ``(n, n)`` heights, m.
     """
     t = _tile("small_stones", tile)
+    _check_notch("small_stones", narrow_gap, narrow_gap_depth)
     d = _clip_difficulty(difficulty)
     u_shift, u_top = _draw(key, *_lattice_shapes(_lattice_half(t, size, gap)))
-    lat = _stone_lattice(u_shift, u_top, t, d, size, gap, shift, height)
-    return _with_platform(t, jnp.where(lat.on, lat.top, -tile.pit_depth))
+    lat = _stone_lattice(u_shift, u_top, t, d, size, gap, shift, height, narrow_gap)
+    reach = _notch_reach(t.s, narrow_gap)
+    return _with_platform(t, _on_stones(t, lat, lat.top, narrow_gap_depth, -tile.pit_depth, reach))
 
 
 @_accepts_tile_keywords
@@ -614,25 +701,29 @@ def stones_rough(
       ``(n, n)`` heights, m.
     """
     t = _tile("stones_rough", tile)
+    _check_notch("stones_rough", narrow_gap, narrow_gap_depth)
     d = _clip_difficulty(difficulty)
     half = _lattice_half(t, _PAPER_STONES["size"], _PAPER_STONES["gap"])
     u_shift, u_top, u_noise = _draw(key, *_lattice_shapes(half), _noise_shape(t, lattice))
-    lat = _stone_lattice(u_shift, u_top, t, d, **_PAPER_STONES)
+    lat = _stone_lattice(u_shift, u_top, t, d, **_PAPER_STONES, narrow_gap=narrow_gap)
     noise = _noise(u_noise, t, _lerp(amplitude, d), lattice, step)
-    narrow = _lerp(_PAPER_STONES["gap"], d) < narrow_gap
-    heights = _on_stones(lat.on, lat.top + noise, narrow, narrow_gap_depth, -tile.pit_depth)
+    reach = _notch_reach(t.s, narrow_gap)
+    heights = _on_stones(t, lat, lat.top + noise, narrow_gap_depth, -tile.pit_depth, reach)
     return _with_platform(t, heights)
 
 
 def _stones_stairs(fn, sign, key, difficulty, tile, step_height, narrow_gap, narrow_gap_depth):
     t = _tile(fn, tile)
+    _check_notch(fn, narrow_gap, narrow_gap_depth)
     d = _clip_difficulty(difficulty)
     half = _lattice_half(t, _PAPER_STONES["size"], _PAPER_STONES["gap"])
     u_shift, u_top = _draw(key, *_lattice_shapes(half))
-    lat = _stone_lattice(u_shift, u_top, t, d, **_PAPER_STONES)
+    lat = _stone_lattice(u_shift, u_top, t, d, **_PAPER_STONES, narrow_gap=narrow_gap)
     level = sign * _lerp(step_height, d) * lat.ring
-    narrow = _lerp(_PAPER_STONES["gap"], d) < narrow_gap
-    heights = _on_stones(lat.on, lat.top + level, narrow, narrow_gap_depth, level - tile.pit_depth)
+    reach = _notch_reach(t.s, narrow_gap)
+    heights = _on_stones(
+        t, lat, lat.top + level, narrow_gap_depth, level - tile.pit_depth, reach, ground=level
+    )
     return _with_platform(t, heights)
 
 
@@ -704,16 +795,17 @@ def beams(
     pitch: float = 1.0,
     height: Ramp = (0.0, 0.05),
 ) -> jax.Array:
-    """OOD: parallel beams along x, ``width`` m wide (whole cells), ``pitch`` m apart, one centred
-    on the tile's centre line, tops uniform in ``[-height, height]``, over a pit at
-    ``-tile.pit_depth``.
+    """OOD: parallel beams along x, ``width`` m wide (their flat tops whole cells), ``pitch`` m
+    apart, one centred on the tile's centre line, tops uniform in ``[-height, height]``, over a
+    pit at ``-tile.pit_depth`` that opens ``pitch - width`` (a beam has one node more than its
+    width's cells: ``jaxloco.terrain``'s "Pits as built").
 
     Args:
       key: PRNG key of the tile's random draws.
       difficulty: scalar in ``[0, 1]`` (clipped); every ``Ramp`` parameter is linear in it.
       tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       width: m, beam width.
-      pitch: m, distance between beam centre lines (whole cells, at least two).
+      pitch: m, distance between beam centre lines (whole cells, at least three).
       height: m, half-range of the beam tops.
 
     Returns:
@@ -721,8 +813,8 @@ def beams(
     """
     t = _tile("beams", tile)
     d = _clip_difficulty(difficulty)
-    nw = _cells(_lerp(width, d), t.s, 1)
-    npitch = _static_cells(pitch, t.s, 2)
+    npitch = _static_cells(pitch, t.s, 3)
+    nw = jnp.minimum(_cells(_lerp(width, d), t.s, 1) + 1, npitch - 2)
     half = t.n // npitch + 2
     j = _axis(t.n)
     c0 = (t.n - nw) // 2
@@ -731,8 +823,9 @@ def beams(
     (u,) = _draw(key, (2 * half + 1,))
     tops = _signed(u) * _lerp(height, d)
     top = tops[jnp.clip(col + half, 0, 2 * half)]
-    out = jnp.where(on, top, -tile.pit_depth)
-    return _with_platform(t, jnp.broadcast_to(out[None, :], (t.n, t.n)))
+    out = jnp.broadcast_to(jnp.where(on, top, -tile.pit_depth)[None, :], (t.n, t.n))
+    cut = _cut_gaps(t, jnp.broadcast_to(~on[None, :], (t.n, t.n)), npitch - nw)
+    return _with_platform(t, jnp.where(cut, 0.0, out))
 
 
 @_accepts_tile_keywords
@@ -747,13 +840,17 @@ def pallets(
     footprint: tuple[float, float] = (0.8, 1.2),
     pallet_height: float = 0.144,
     extra_height: Ramp = (0.0, 0.144),
+    narrow_gap: float = 0.04,
+    narrow_gap_depth: float = 0.01,
 ) -> jax.Array:
     """OOD: pallets on the ground (height 0, the platform's level).
 
     Pallets of ``footprint`` (x, y) m stand ``spacing`` m apart on a grid, the centre one on the
     tile centre; their top boards run along y, ``board`` m wide with ``slot`` m slots between
-    (whole cells, slot and spacing at least one); a pallet's top is ``pallet_height`` plus a
-    uniform draw in ``[0, extra_height]`` m; slots and spacing drop to the ground.
+    (as built: whole cells, ``jaxloco.terrain``'s "Pits as built"; the end boards take the cells
+    left over, so that a pallet ends in a board); a pallet's top is
+    ``pallet_height`` plus a uniform draw in ``[0, extra_height]`` m; slots and spacing drop to
+    the ground, or are notches ``narrow_gap_depth`` deep where narrower than ``narrow_gap``.
 
     Args:
       key: PRNG key of the tile's random draws.
@@ -765,32 +862,52 @@ def pallets(
       footprint: ``(x, y)`` m, a pallet's size.
       pallet_height: m, the base height of a pallet's top.
       extra_height: m, the largest extra height drawn per pallet.
+      narrow_gap: m, slots or spacing narrower than this (a foot's diameter) are shallow notches.
+      narrow_gap_depth: m, depth of a notch below the lowest board top around it.
 
     Returns:
       ``(n, n)`` heights, m.
     """
     t = _tile("pallets", tile)
+    _check_notch("pallets", narrow_gap, narrow_gap_depth)
     d = _clip_difficulty(difficulty)
-    nb = _cells(_lerp(board, d), t.s, 1)
-    nsl = _cells(_lerp(slot, d), t.s, 1)
-    nsp = _cells(_lerp(spacing, d), t.s, 1)
+    slot_m, spacing_m = _lerp(slot, d), _lerp(spacing, d)
+    nsl, slot_notch = _gap_nodes(slot_m, t.s, narrow_gap)
+    nsp, spacing_notch = _gap_nodes(spacing_m, t.s, narrow_gap)
+    board_period = _cells(_lerp(board, d), t.s, 1) + _cells(slot_m, t.s, 1)
+    nb = board_period - nsl
     nfx, nfy = (_static_cells(f, t.s, 1) for f in footprint)
+    period = [nf + _cells(spacing_m, t.s, 1) for nf in (nfx, nfy)]
     half = t.n // min(nfx, nfy) + 2
     i = _axis(t.n)
 
-    def along(nf):
+    def along(p):
+        nf = p - nsp  # the pallet's nodes: one more than its footprint's cells
         c0 = (t.n - nf) // 2
-        k = jnp.floor_divide(i - c0, nf + nsp)
-        a = i - c0 - k * (nf + nsp)
+        k = jnp.floor_divide(i - c0, p)
+        a = i - c0 - k * p
         return a, a < nf, jnp.clip(k + half, 0, 2 * half)
 
-    ax, in_x, rx = along(nfx)
-    _, in_y, ry = along(nfy)
-    on_board = in_x & (jnp.mod(ax, nb + nsl) < nb)
+    ax, in_x, rx = along(period[0])
+    _, in_y, ry = along(period[1])
+    # As many whole board periods as fit, the leftover nodes widening the two end boards, so
+    # that a pallet ends in a board on both sides (no slot merges into the spacing).
+    nfx_nodes = period[0] - nsp
+    span = ((nfx_nodes - nb) // board_period) * board_period + nb
+    a = ax - (nfx_nodes - span) // 2
+    board_x = (a < 0) | (a >= span) | (jnp.mod(a, board_period) < nb)
+    on_board = (in_x & board_x)[:, None] & in_y[None, :]
     (u,) = _draw(key, (2 * half + 1, 2 * half + 1))
-    tops = pallet_height + u * _lerp(extra_height, d)
-    out = jnp.where(on_board[:, None] & in_y[None, :], tops[rx[:, None], ry[None, :]], 0.0)
-    return _with_platform(t, out)
+    tops = (pallet_height + u * _lerp(extra_height, d))[rx[:, None], ry[None, :]]
+    in_pallet = in_x[:, None] & in_y[None, :]
+    notch = jnp.where(in_pallet, slot_notch, spacing_notch)
+    out = _shallow_floor(
+        on_board, tops, notch, narrow_gap_depth, jnp.zeros_like(tops), _notch_reach(t.s, narrow_gap)
+    )
+    # Slots cut by the platform drop to its level (no gap); those cut by the tile edge rise to the
+    # boards, so that a seam between two tiles is no narrower slot.
+    cut = _cut_gaps(t, ~on_board, jnp.where(in_pallet, nsl, nsp), platform=False)
+    return _with_platform(t, jnp.where(cut, tops, out))
 
 
 @_accepts_tile_keywords
@@ -803,13 +920,18 @@ def circles(
     gap: Ramp = (0.05, 0.20),
     jitter: Ramp = (0.0, 0.05),
     height: Ramp = (0.01, 0.08),
+    narrow_gap: float = 0.04,
+    narrow_gap_depth: float = 0.01,
 ) -> jax.Array:
     """OOD: disc stones over a pit at ``-tile.pit_depth``, tops uniform in ``[-height, height]``.
 
-    In whole cells (half up): discs ``diameter`` across (a node is on a disc within
-    ``(diameter - 1) / 2 + 1/4`` cells of its centre), on a square lattice of pitch ``diameter +
-    gap`` with one on the tile centre, each moved by a whole number of cells up to ``jitter`` per
-    axis, capped so that neighbours stay at least one cell apart.
+    In whole cells (half up): discs whose flat tops are ``diameter`` across (a node is on a disc
+    within ``diameter / 2 + 1/4`` cells of its centre, so that the disc has one node more than its
+    diameter's cells: ``jaxloco.terrain``'s "Pits as built"), on a square lattice of pitch
+    ``diameter + gap`` with one on the tile centre, so the gap between neighbours opens ``gap``;
+    each disc moved by a whole number of cells up to ``jitter`` per axis, capped so that
+    neighbours keep at least one pit node between them. A ``gap`` narrower than ``narrow_gap`` is
+    a notch ``narrow_gap_depth`` below the lower disc around it.
 
     Args:
       key: PRNG key of the tile's random draws.
@@ -819,22 +941,28 @@ def circles(
       gap: m, the nominal gap between neighbouring discs.
       jitter: m, the largest per-axis displacement of a disc.
       height: m, half-range of the disc tops.
+      narrow_gap: m, gaps narrower than this (a foot's diameter) are shallow notches (the default
+        gaps are all wider).
+      narrow_gap_depth: m, depth of a notch below the lowest disc top around it.
 
     Returns:
       ``(n, n)`` heights, m.
     """
     t = _tile("circles", tile)
+    _check_notch("circles", narrow_gap, narrow_gap_depth)
     d = _clip_difficulty(difficulty)
-    nd = _cells(_lerp(diameter, d), t.s, 1)
-    ng = _cells(_lerp(gap, d), t.s, 1)
+    g = _lerp(gap, d)
+    ngc = _cells(g, t.s, 1)
+    pitch = _cells(_lerp(diameter, d), t.s, 1) + ngc
+    ng, notch = _gap_nodes(g, t.s, narrow_gap)
+    nd = pitch - ng  # nodes across a disc
     nj = jnp.minimum(_cells(_lerp(jitter, d), t.s, 0), (ng - 1) // 2)
-    pitch = nd + ng
     half = _lattice_half(t, diameter, gap)
     m = 2 * half + 1
     u_jit, u_top = _draw(key, (m, m, 2), (m, m))
     i = _axis(t.n)
     c0 = (t.n - nd) // 2  # the centre disc's box covers nodes c0 .. c0 + nd - 1
-    k = jnp.floor_divide(i - c0 + ng // 2, pitch)
+    k = jnp.floor_divide(i - c0 + ngc // 2, pitch)
     a = (i - c0 - k * pitch).astype(jnp.float32)  # position in the disc's nominal box
     kk = jnp.clip(k + half, 0, 2 * half)
     kx, ky = kk[:, None], kk[None, :]
@@ -845,7 +973,12 @@ def circles(
     radius = centre + 0.25
     on = dx * dx + dy * dy <= radius * radius
     tops = _signed(u_top) * _lerp(height, d)
-    return _with_platform(t, jnp.where(on, tops[kx, ky], -tile.pit_depth))
+    reach = _notch_reach(t.s, narrow_gap)
+    out = _shallow_floor(
+        on, tops[kx, ky], notch, narrow_gap_depth, jnp.full((t.n, t.n), -tile.pit_depth), reach
+    )
+    cut = _cut_gaps(t, ~on, ng - 2 * nj)
+    return _with_platform(t, jnp.where(cut, 0.0, out))
 
 
 @_accepts_tile_keywords
@@ -857,11 +990,15 @@ def pits(
     size: Ramp = (0.10, 0.50),
     depth: Ramp = (0.2, 1.0),
     pitch: float = 1.0,
+    narrow_gap: float = 0.04,
+    narrow_gap_depth: float = 0.01,
 ) -> jax.Array:
-    """OOD: flat ground (0) with one square hole ``size`` m wide (whole cells) and ``depth`` m
-    deep in each ``pitch`` m lattice cell, placed at random in the middle half of the room the
-    cell leaves, so neighbouring holes stay at least half of ``pitch - size`` apart.
-    (``pit_depth`` is unused: the depth is this terrain's difficulty.)
+    """OOD: flat ground (0) with one square hole ``size`` m wide and ``depth`` m deep in each
+    ``pitch`` m lattice cell, placed at random in the middle half of the room the cell leaves, so
+    neighbouring holes stay at least half of ``pitch - size`` apart. A hole opens ``size`` in
+    whole cells (it has one node fewer: ``jaxloco.terrain``'s "Pits as built"); one narrower
+    than ``narrow_gap`` is a notch ``narrow_gap_depth`` deep; holes the platform would cut are
+    filled. (``pit_depth`` is unused: the depth is this terrain's difficulty.)
 
     Args:
       key: PRNG key of the tile's random draws.
@@ -870,14 +1007,19 @@ def pits(
       size: m, hole width (at most ``pitch`` less one cell).
       depth: m, hole depth.
       pitch: m, lattice cell size (whole cells, at least two).
+      narrow_gap: m, holes narrower than this (a foot's diameter) are shallow notches (the
+        default holes are all wider).
+      narrow_gap_depth: m, depth of such a notch.
 
     Returns:
       ``(n, n)`` heights, m.
     """
     t = _tile("pits", tile)
+    _check_notch("pits", narrow_gap, narrow_gap_depth)
     d = _clip_difficulty(difficulty)
     npitch = _static_cells(pitch, t.s, 2)
-    ns = jnp.minimum(_cells(_lerp(size, d), t.s, 1), npitch - 1)
+    nodes, notch = _gap_nodes(_lerp(size, d), t.s, narrow_gap)
+    ns = jnp.minimum(nodes, npitch - 1)
     room = npitch - ns
     cells = t.n // npitch + 1
     (u,) = _draw(key, (cells, cells, 2))
@@ -888,7 +1030,9 @@ def pits(
     ox = offs[k[:, None], k[None, :], 0]
     oy = offs[k[:, None], k[None, :], 1]
     hole = (a[:, None] >= ox) & (a[:, None] < ox + ns) & (a[None, :] >= oy) & (a[None, :] < oy + ns)
-    return _with_platform(t, jnp.where(hole, -_lerp(depth, d), 0.0))
+    hole = hole & ~_cut_gaps(t, hole, ns)
+    floor = jnp.where(notch, -narrow_gap_depth, -_lerp(depth, d))
+    return _with_platform(t, jnp.where(hole, floor, 0.0))
 
 
 @_accepts_tile_keywords
@@ -899,10 +1043,13 @@ def gaps(
     *,
     width: Ramp = (0.05, 0.30),
     land: float = 1.0,
+    narrow_gap: float = 0.04,
+    narrow_gap_depth: float = 0.01,
 ) -> jax.Array:
-    """OOD: concentric square trenches ``width`` m wide (whole cells, at least one) and
-    ``pit_depth`` deep, the first at the platform's edge, ``land`` m of ground (0) between.
-    Key unused.
+    """OOD: concentric square trenches that open ``width`` m (in whole cells: a trench has one
+    node fewer, ``jaxloco.terrain``'s "Pits as built") and are ``pit_depth`` deep, the first at
+    the platform's edge, ``land`` m of ground (0) between; a trench narrower than ``narrow_gap``
+    is a notch ``narrow_gap_depth`` deep; one the tile's edge cuts is filled. Key unused.
 
     Args:
       key: PRNG key (unused).
@@ -910,17 +1057,24 @@ def gaps(
       tile: the tile's size, resolution, platform and pit depth (``TileSpec``).
       width: m, trench width.
       land: m, ground between trenches (whole cells, at least one).
+      narrow_gap: m, trenches narrower than this (a foot's diameter) are shallow notches (the
+        default trenches are all wider).
+      narrow_gap_depth: m, depth of such a notch.
 
     Returns:
       ``(n, n)`` heights, m.
     """
     t = _tile("gaps", tile)
+    _check_notch("gaps", narrow_gap, narrow_gap_depth)
     d = _clip_difficulty(difficulty)
-    ng = _cells(_lerp(width, d), t.s, 1)
-    nl = _static_cells(land, t.s, 1)
+    w = _lerp(width, d)
+    ng, notch = _gap_nodes(w, t.s, narrow_gap)
+    period = _cells(w, t.s, 1) + _static_cells(land, t.s, 1)
     r = _platform_distance(t)
-    trench = (r >= 1) & (jnp.mod(r - 1, ng + nl) < ng)
-    return _with_platform(t, jnp.where(trench, -tile.pit_depth, 0.0))
+    trench = (r >= 1) & (jnp.mod(r - 1, period) < ng)
+    trench = trench & ~_cut_gaps(t, trench, ng)
+    floor = jnp.where(notch, -narrow_gap_depth, -tile.pit_depth)
+    return _with_platform(t, jnp.where(trench, floor, 0.0))
 
 
 Generator = Callable[..., jax.Array]

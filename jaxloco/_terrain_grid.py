@@ -44,7 +44,7 @@ class TerrainConfig:
         another random instance.
       proportions: per column, the weight with which robots are assigned to it (normalised). The
         paper gives none; ours favour its focus, stones.
-      horizontal_scale: node spacing, m (``jaxloco.terrain``'s "Resolution").
+      horizontal_scale: node spacing, m (``jaxloco.terrain``'s "Pits as built").
       border_size: flat border around the tiles, m (25, legged_gym's): a robot spawned on an
         edge tile 4 m from the tile's edge cannot walk off the world in a 20 s episode at the
         commands' top speed (1.4 m/s), and the height scan sees ground wherever a robot can be.
@@ -109,7 +109,7 @@ class TerrainConfig:
 
 
 TRAINING = TerrainConfig()
-"""The paper's curriculum: 10 levels x the six training terrains, 8 m tiles, 5 cm cells."""
+"""The paper's curriculum: 10 levels x the six training terrains, 8 m tiles, 2 cm cells."""
 
 EVALUATION = TerrainConfig(
     types=TRAINING_TYPES + OOD_TYPES, proportions=(1.0,) * (len(TRAINING_TYPES) + len(OOD_TYPES))

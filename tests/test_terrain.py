@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
@@ -36,6 +36,12 @@ P0 = (N - round(CFG.platform_size / S)) // 2  # first platform node: 15
 P1 = N - P0  # 25
 DIFFICULTY = (0.0, 0.5, 1.0)  # TEST has 3 levels
 ALL_TYPES = tuple(T.GENERATORS)
+# The laws of pits as built are read at the default resolution, on 4 m tiles with a 1 m platform.
+LAW_TILE = T.TileSpec(4.0, T.TRAINING.horizontal_scale, platform_size=1.0)
+LS = LAW_TILE.horizontal_scale
+LN = LAW_TILE.cells
+P0L = (LN - round(LAW_TILE.platform_size / LS)) // 2  # the platform's first node, both axes
+P1L = LN - P0L
 
 
 @pytest.fixture(scope="module")
@@ -164,50 +170,56 @@ def test_obstacle_height_grows_with_difficulty(every):
 @pytest.mark.parametrize(
     "name", ["stones", "small_stones", "stones_rough", "stones_stairs_up", "stones_stairs_down"]
 )
-def test_stone_gap_grows_and_size_shrinks(every, name):
+def test_stone_gap_grows_and_size_shrinks(name):
+    # At the default resolution (0.1 m cells cannot tell the table's gaps apart): a gap has one
+    # node fewer than its cells, a stone one more (jaxloco.terrain's "Pits as built").
     gaps, sizes = [], []
-    for level in range(3):
-        pit = pit_mask(layout_tile(every, name, level), name)
-        gaps.append(min(inner_runs(pit, True)))
-        sizes.append(max(inner_runs(pit, False)))
+    for d in (0.0, 0.5, 1.0):
+        pit = pit_mask(layout(name, d), name)
+        gaps.append(min(inner_runs(pit, True, P0L, P1L)))
+        sizes.append(max(inner_runs(pit, False, P0L, P1L)))
     assert gaps[0] < gaps[2] and gaps == sorted(gaps)
     assert sizes[0] > sizes[2] and sizes == sorted(sizes, reverse=True)
     assert gaps[0] >= 1
 
 
 PAPER_STONES_TYPES = ["stones", "stones_rough", "stones_stairs_up", "stones_stairs_down"]
+STONE_TYPES = PAPER_STONES_TYPES + ["small_stones"]
 
 
-def layout_tile(every, name, level):
-    """The tile of ``every``, or for the terrains of the paper's stones the same tile with every
-    gap a pit (``narrow_gap=0``): the lattice laws read stones and gaps from pits, and level 0's
-    narrow gaps are shallow (``test_narrow_gaps_lower_only_the_gap_nodes``)."""
-    if name not in PAPER_STONES_TYPES:
-        return tile(every, name, level)
-    key = T.tile_key(KEY, name, level)
-    h = np.asarray(T.GENERATORS[name](key, DIFFICULTY[level], CFG.tile, narrow_gap=0.0))
-    stone = ~pit_mask(h, name)
-    np.testing.assert_allclose(h[stone], tile(every, name, level)[stone], atol=1e-6)  # its stones
-    return h
+def layout(name, d, key=KEY):
+    """A tile of ``LAW_TILE`` (the default resolution), for the terrains of stones with every
+    notch 0.9 m deep: the lattice laws read stones and gaps from pits (the notches are tested
+    below)."""
+    params = {"narrow_gap_depth": 0.9} if name in STONE_TYPES else {}
+    return np.asarray(T.GENERATORS[name](key, d, LAW_TILE, **params))
 
 
 def pit_mask(h, name):
     """Pit nodes: more than half the pit depth below their neighbourhood's highest stone."""
     if name in ("stones_stairs_up", "stones_stairs_down"):
-        local_top = ndimage.maximum_filter(h, size=15)
+        local_top = ndimage.maximum_filter(h, size=2 * round(0.3 / LS) + 1)
         return h < local_top - CFG.pit_depth / 2
     return h < -CFG.pit_depth / 2
 
 
 def test_beam_width_shrinks_with_difficulty(every):
-    widths = [max(inner_runs(tile(every, "beams", lv) > -0.5, True)) for lv in range(3)]
+    # A beam has one node more than its width's cells: its flat top is the width (read across
+    # the beams, away from the platform, which reaches out to the beams beside it).
+    widths = []
+    for lv in range(3):
+        beam = tile(every, "beams", lv)[:P0] > -0.5
+        widths.append(max(k for line in beam for v, a, k in runs(line) if v and 0 < a < N - k))
     assert widths[0] > widths[1] > widths[2] >= 1
-    assert widths[0] == round(0.5 / S) and widths[2] == round(0.2 / S)
+    assert widths[0] == round(0.5 / S) + 1 and widths[2] == round(0.2 / S) + 1
 
 
-def test_pallet_slots_grow_with_difficulty(every):
-    slots = [min(inner_runs(tile(every, "pallets", lv) > 0, False)) for lv in range(3)]
-    assert slots[0] < slots[2] and slots == sorted(slots) and slots[0] >= 1
+def test_pallet_slots_grow_with_difficulty():
+    # At the default resolution (at 0.1 m a 5 cm slot is a notch): a slot has one node fewer
+    # than its cells.
+    slots = [min(inner_runs(layout("pallets", d) > 0.07, False, P0L, P1L)) for d in (0, 0.5, 1)]
+    assert slots[0] < slots[2] and slots == sorted(slots)
+    assert slots[0] == round(0.05 / LS + 1e-4) - 1
 
 
 def test_circle_diameter_shrinks_with_difficulty(every):
@@ -216,16 +228,20 @@ def test_circle_diameter_shrinks_with_difficulty(every):
     assert abs(dia[0] * S - 0.6) <= S + 1e-9 and abs(dia[2] * S - 0.3) <= S + 1e-9
 
 
-def test_pit_size_and_depth_grow_with_difficulty(every):
-    size = [max(inner_runs(tile(every, "pits", lv) < 0, True)) for lv in range(3)]
-    depth = [-tile(every, "pits", lv).min() for lv in range(3)]
+def test_pit_size_and_depth_grow_with_difficulty():
+    # At the default resolution (at 0.1 m a 10 cm hole is a notch): a hole has one node fewer
+    # than its cells.
+    tiles = [layout("pits", d) for d in (0.0, 0.5, 1.0)]
+    size = [max(inner_runs(h < 0, True, P0L, P1L)) for h in tiles]
     assert size[0] < size[1] < size[2]
-    assert depth == pytest.approx([0.2, 0.6, 1.0], abs=1e-6)
+    assert size[0] == round(0.10 / LS) - 1 and size[2] == round(0.50 / LS) - 1
+    assert [-h.min() for h in tiles] == pytest.approx([0.2, 0.6, 1.0], abs=1e-6)
 
 
-def test_gap_width_grows_with_difficulty(every):
-    widths = [min(inner_runs(tile(every, "gaps", lv) < 0, True)) for lv in range(3)]
-    assert widths[0] == 1 and widths[0] < widths[1] < widths[2]
+def test_gap_width_grows_with_difficulty():
+    # At the default resolution: a trench has one node fewer than its cells.
+    widths = [min(inner_runs(layout("gaps", d) < 0, True, P0L, P1L)) for d in (0.0, 0.5, 1.0)]
+    assert widths[0] == round(0.05 / LS + 1e-4) - 1 and widths[0] < widths[1] < widths[2]
 
 
 def test_stones_stairs_climb_or_descend_by_ring(every):
@@ -237,15 +253,19 @@ def test_stones_stairs_climb_or_descend_by_ring(every):
 
 @pytest.mark.parametrize("level", [0, 9])
 def test_stones_match_paper_table(level):
-    # The paper's table at the default resolution (8 m tile, 5 cm cells, 3 m platform).
+    # The paper's table at the default resolution (8 m tile, 3 m platform), as built: a stone
+    # has one node more than its size's cells (its flat top is the size within half a cell), a
+    # gap one node fewer than its cells (it opens the gap within half a cell; level 0's 2.5 cm
+    # is a notch of one node, read here 0.9 m deep, and its stones a node short).
     size = 0.92 + (0.40 - 0.92) * level / 9
     gap = 0.025 + (0.20 - 0.025) * level / 9
     shift = 0.10 * level / 9
     height = 0.01 + (0.10 - 0.01) * level / 9
-    s, n = 0.05, 160
-    # The lattice read with every gap a pit (narrow_gap=0); narrow gaps are tested below.
-    h = np.asarray(jax.jit(functools.partial(T.stones, narrow_gap=0.0))(KEY, level / 9))
-    p0 = (n - 60) // 2
+    tile_spec = T.TileSpec()
+    s, n = tile_spec.horizontal_scale, tile_spec.cells
+    np_ = round(tile_spec.platform_size / s)
+    h = np.asarray(jax.jit(functools.partial(T.stones, narrow_gap_depth=0.9))(KEY, level / 9))
+    p0 = (n - np_) // 2
     stone = h > -0.5
     labels, count = ndimage.label(stone)
     boxes = ndimage.find_objects(labels)
@@ -253,7 +273,8 @@ def test_stones_match_paper_table(level):
     for k, (bx, by) in enumerate(boxes):
         touches_edge = bx.start == 0 or by.start == 0 or bx.stop == n or by.stop == n
         near_platform = (
-            bx.start < p0 + 60 + 1 and bx.stop > p0 - 1 and by.start < p0 + 61 and by.stop > p0 - 1
+            bx.start < p0 + np_ + 1 and bx.stop > p0 - 1 and by.start < p0 + np_ + 1
+            and by.stop > p0 - 1
         )
         if not (touches_edge or near_platform):
             full.append((bx, by, k + 1))
@@ -261,10 +282,14 @@ def test_stones_match_paper_table(level):
     widths = {(b.stop - b.start, c.stop - c.start) for b, c, _ in full}
     assert len(widths) == 1
     ns = widths.pop()[0]
-    assert abs(ns * s - size) <= s
-    ng = min(inner_runs(~stone, True, p0, p0 + 60))
-    assert ng >= 1 and abs(ng * s - gap) <= s
+    ng = min(inner_runs(~stone, True, p0, p0 + np_))
+    if gap < 1.5 * s:  # a notch of one node, taken from the stone (the pitch stays whole)
+        assert ng == 1 and abs(ns * s - size) <= s / 2 + 1e-6
+    else:
+        assert abs((ns - 1) * s - size) <= s / 2 + 1e-6
+        assert abs((ng + 1) * s - gap) <= s / 2 + 1e-6
     pitch = ns + ng
+    assert pitch == round(size / s + 1e-4) + max(1, round(gap / s + 1e-4))
     c0 = (n - ns) // 2  # documented: the lattice has a stone on the tile centre
     offsets = {((c.start - c0 + pitch // 2) % pitch) - pitch // 2 for _, c, _ in full}
     assert abs(max(abs(o) for o in offsets) * s - shift) <= s
@@ -272,7 +297,7 @@ def test_stones_match_paper_table(level):
     flat_tops = [np.ptp(h[b, c][labels[b, c] == k]) for b, c, k in full]
     assert max(flat_tops) == 0.0
     assert np.abs(tops).max() <= height + 1e-6 and np.abs(tops).max() >= 0.5 * height
-    assert h.min() == -1.0
+    assert h.min() == -1.0 or level == 0
 
 
 def test_unknown_type_and_bad_levels_fail():
@@ -573,8 +598,8 @@ def test_narrow_gaps_are_shallow_and_wide_gaps_are_pits():
 def test_no_terrain_of_the_paper_stones_has_a_pit_at_level0(name):
     # The law: where the paper's gap is narrower than a foot (level 0) no node of any terrain
     # built on the paper's stones lies more than 0.2 m below a neighbour (the drop is the
-    # narrow-gap depth plus the stones' relief, ring steps, noise); with narrow_gap=0 the same
-    # tile has its 1 m pits; at the wide gaps (level 9) narrow_gap changes nothing.
+    # narrow-gap depth plus the stones' relief, ring steps, noise); the gaps are its notches (a
+    # deeper notch deepens them); at the wide gaps (level 9) narrow_gap changes nothing.
     gen = T.GENERATORS[name]
 
     def deepest_drop(h):
@@ -582,16 +607,16 @@ def test_no_terrain_of_the_paper_stones_has_a_pit_at_level0(name):
 
     key0, key9 = T.tile_key(KEY, name, 0), T.tile_key(KEY, name, 9)
     assert deepest_drop(np.asarray(gen(key0, 0.0))) < 0.2
-    assert deepest_drop(np.asarray(gen(key0, 0.0, narrow_gap=0.0))) > 0.9
+    assert deepest_drop(np.asarray(gen(key0, 0.0, narrow_gap_depth=0.9))) > 0.85
     np.testing.assert_array_equal(gen(key9, 1.0), gen(key9, 1.0, narrow_gap=0.0))
 
 
 @pytest.mark.parametrize("level", [0, 9])
 def test_narrow_gaps_lower_only_the_gap_nodes(level):
     # The narrow-gap floor changes the gaps and nothing else: the stones are those of the lattice
-    # with every gap a pit, and a gap node lies below every stone node around it.
+    # with every gap deep, and a gap node lies below every stone node around it.
     h = np.asarray(T.stones(KEY, level / 9))
-    h_pit = np.asarray(T.stones(KEY, level / 9, narrow_gap=0.0))
+    h_pit = np.asarray(T.stones(KEY, level / 9, narrow_gap_depth=0.9))
     stone = h_pit > -0.5
     np.testing.assert_array_equal(h[stone], h_pit[stone])
     highest_stone_around = ndimage.maximum_filter(np.where(stone, h_pit, -np.inf), size=3)
@@ -605,11 +630,13 @@ def test_narrow_gaps_lower_only_the_gap_nodes(level):
 
 def test_a_foot_resting_over_a_level0_gap_stays_within_1cm_of_the_stone_tops():
     # C MuJoCo: a 2 cm sphere carrying a quarter of the A1's weight (3.1 kg) dropped over the
-    # middle of a level-0 gap; it must come to rest within 1 cm of the lower neighbouring top.
+    # middle of a level-0 gap at 5 cm cells (a one-node notch, 10 cm wide at the top); it must
+    # come to rest within 1 cm of the lower neighbouring top.
     import mujoco
 
     s = 0.05
-    h = np.asarray(T.stones(jax.random.key(3), 0.0, T.TileSpec(tile_size=3.0, platform_size=0.05)))
+    spec = T.TileSpec(tile_size=3.0, horizontal_scale=s, platform_size=0.05)
+    h = np.asarray(T.stones(jax.random.key(3), 0.0, spec))
     gaps = np.argwhere(h < h.max() - 0.015)  # gap nodes (stone tops are within +-1 cm)
     i, j = gaps[len(gaps) // 2]
     lo_top = min(h[a, b] for a in range(i - 1, i + 2) for b in range(j - 1, j + 2)
@@ -658,7 +685,7 @@ def test_the_old_keywords_still_work_and_warn(name):
 
 
 def test_tile_spec_checks_itself_and_generators_check_their_tile():
-    assert T.TileSpec().cells == 160 and T.TileSpec(4.0, 0.1).cells == 40
+    assert T.TileSpec().cells == 400 and T.TileSpec(4.0, 0.1).cells == 40
     with pytest.raises(ValueError, match="multiple"):
         T.TileSpec(tile_size=8.03)
     with pytest.raises(ValueError, match="'platform_size' 0.0"):
@@ -748,8 +775,198 @@ def test_terrain_reexports_every_public_name_of_its_stages_and_each_constant_is_
     assert set(T.__all__) == set(seen) | {"update_levels"}
 
 
+# -- pits as built (issue 44): the opening of every gap, and the notches ----------------------
+# MuJoCo builds the surface from triangles between nodes, so a run of k low nodes between high
+# ones opens (k + 1) cells at the top with walls sloping over one cell. The generators give a
+# gap one node fewer than its cells (and the feature beside it one more), and lay a gap
+# narrower than the foot as a shallow notch. The laws are read at the default resolution on
+# 4 m tiles, the opening with MuJoCo's own rays.
+
+FOOT_RADIUS = 0.02  # the A1's foot sphere (jaxloco/robots/a1.xml)
+NOTCH_DEPTH = inspect.signature(T.stones).parameters["narrow_gap_depth"].default
+PIT_TERRAINS = (
+    "stones", "stones_rough", "stones_stairs_up", "stones_stairs_down", "small_stones", "beams",
+    "pallets", "circles", "pits", "gaps",
+)  # fmt: skip
+NOTCH_PARAM = {  # the parameter that sets a terrain's gap (its nominal width)
+    "stones": "gap", "small_stones": "gap", "circles": "gap", "pallets": "slot", "pits": "size",
+    "gaps": "width",
+}  # fmt: skip
+LAW_PARAMS = {"circles": {"jitter": (0.0, 0.0)}}  # jitter moves the discs off their nominal gap
+
+
+def _default(name, param):
+    return inspect.signature(T.GENERATORS[name]).parameters[param].default
+
+
+def _lerp(ramp, d):
+    return ramp[0] + (ramp[1] - ramp[0]) * d
+
+
+def nominal_gaps(name, d):
+    """The nominal widths (m) of a terrain's gaps at difficulty ``d`` (its defaults)."""
+    if name == "beams":
+        return [_default(name, "pitch") - _lerp(_default(name, "width"), d)]
+    if name == "pallets":
+        return [_lerp(_default(name, "slot"), d), _lerp(_default(name, "spacing"), d)]
+    param = NOTCH_PARAM.get(name, "gap")
+    return [_lerp(_default(name if name in NOTCH_PARAM else "stones", param), d)]
+
+
+@functools.cache
+def law_generator(name):
+    return jax.jit(functools.partial(T.GENERATORS[name], tile=LAW_TILE, **LAW_PARAMS.get(name, {})))
+
+
+def tile_model(h, s):
+    """A MuJoCo model of one tile's heightfield (the tile's node (0, 0) at the world origin)."""
+    hf = T.to_hfield(T.grid_from_heights(h, horizontal_scale=s))
+    asset, geom = T.hfield_mjcf(hf)
+    model = mujoco.MjModel.from_xml_string(
+        f'<mujoco><option timestep="0.002"/><asset>{asset}</asset><worldbody>{geom}'
+        '<body name="foot" pos="0 0 5"><freejoint/>'
+        f'<geom type="sphere" size="{FOOT_RADIUS}" mass="3.1"/></body></worldbody></mujoco>'
+    )
+    T.write_hfield_data(model, hf)
+    return model
+
+
+def low_nodes(h, name):
+    """Pit nodes: the ground between pallets (their boards stand >= 0.144 m), the holes of
+    ``pits`` (>= 0.2 m deep), or more than 0.5 m below the highest node within 0.5 m (the
+    pits of 1 m; stone tops differ by less, rings of stairs included)."""
+    if name == "pallets":
+        return h < 0.07
+    if name == "pits":
+        return h < -0.1
+    return h < ndimage.maximum_filter(h, size=2 * round(0.5 / LS) + 1) - 0.5
+
+
+def slot_lines(h, name):
+    """``(axis, index)`` of node lines that cross the terrain's gaps at right angles."""
+    if name in ("pallets", "circles", "gaps"):
+        return [(0, LN // 2)]  # along x through the centre: slots, spacing, discs, trenches
+    if name == "pits":  # along x through the centre row of each hole
+        labels, _ = ndimage.label(low_nodes(h, name))
+        return [(0, (sy.start + sy.stop - 1) // 2) for _, sy in ndimage.find_objects(labels)]
+    return [(1, LN // 2)]  # along y through the centre row of stones, across the beams
+
+
+def bounded_runs(line):
+    """``[(start, stop)]`` of the runs of True in ``line`` not touching its ends."""
+    d = np.diff(np.concatenate([[0], line.astype(int), [0]]))
+    return [(a, b) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
+            if a > 0 and b < line.size]
+
+
+def opening_as_built(model, h, axis, index, a, b, s, below=0.01, step=2.5e-4):
+    """The width of the hole between nodes ``a - 1`` and ``b`` (high) along the line, measured
+    with ``mj_ray`` where the surface has dropped ``below`` under each side's top; and the
+    horizontal run of that ``below`` on each wall (what the probe depth takes off the top)."""
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    line = h[:, index] if axis == 0 else h[index, :]
+    top = np.array([line[a - 1], line[b]], np.float64)
+    u = np.arange((a - 1) * s, b * s + step / 2, step)
+    z = []
+    for v in u:  # 1 um off the node lines (the triangles' edges, which a ray may slip through)
+        xy = (v + 1e-6, index * s + 1e-6) if axis == 0 else (index * s + 1e-6, v + 1e-6)
+        dist = mujoco.mj_ray(model, data, np.array([*xy, 10.0]), np.array([0.0, 0.0, -1.0]),
+                             None, 1, 1, np.zeros(1, np.int32))
+        z.append(10.0 - dist)
+    z = np.array(z)
+    left = u[np.flatnonzero(z < top[0] - below)[0]]
+    right = u[np.flatnonzero(z < top[1] - below)[-1]]
+    drops = top - np.array([line[a], line[b - 1]])
+    return right - left + step, float((s * below / drops).sum() + 2 * step)
+
+
+@pytest.mark.parametrize("name", PIT_TERRAINS)
+@settings(max_examples=6, deadline=None)
+@given(level=st.integers(0, 9), seed=st.integers(0, 2**16))
+def test_the_opening_as_built_matches_the_nominal_gap_within_half_a_cell(name, level, seed):
+    # Every gap a foot can enter (nominal >= the foot's diameter), on the lines that cross the
+    # terrain's gaps: the hole MuJoCo builds, 1 cm under the walkable tops on either side, is
+    # the nominal width within half a cell (plus the 1 cm probe's run down each steep wall).
+    d = level / 9
+    h = np.asarray(law_generator(name)(jax.random.key(seed), d))
+    nominal = nominal_gaps(name, d)
+    model = tile_model(h, LS)
+    low = low_nodes(h, name)
+    measured = 0
+    for axis, index in slot_lines(h, name):
+        line = low[:, index] if axis == 0 else low[index, :]
+        for a, b in bounded_runs(line):
+            if P0L <= index < P1L and a < P1L and b > P0L:
+                continue  # the platform: ground level, not a gap (pallets)
+            opening, probe = opening_as_built(model, h, axis, index, a, b, LS)
+            assert opening == pytest.approx((b - a + 1) * LS, abs=probe)  # (k + 1) cells
+            err = min(abs(opening - g) for g in nominal)
+            assert err <= LS / 2 + probe, (name, level, a, b, opening, nominal)
+            measured += 1
+    if min(nominal) >= 2 * FOOT_RADIUS:
+        assert measured, (name, level)  # gaps the foot can enter are pits, never notches
+
+
+def notch_nodes(gen, key, d, params):
+    """The notch nodes of a tile, those a deeper notch moves, and the tile."""
+    h = np.asarray(gen(key, d, LAW_TILE, **params))
+    deeper = np.asarray(gen(key, d, LAW_TILE, **params, narrow_gap_depth=NOTCH_DEPTH + 0.3))
+    return h, np.abs(deeper - h) > 0.1
+
+
+@pytest.mark.parametrize("name", PAPER_STONES_TYPES + [n for n in NOTCH_PARAM if n != "stones"])
+@settings(max_examples=4, deadline=None)
+@given(data=st.data())
+def test_a_foot_sized_sphere_dropped_on_a_gap_narrower_than_the_foot_sinks_no_more_than_a_notch(
+    name, data
+):
+    # MuJoCo C: a 2 cm sphere carrying a quarter of the A1 (3.1 kg) dropped over a notch (a gap
+    # narrower than the foot's 4 cm) comes to rest at most the notch's depth (1 cm, below the
+    # lowest top around it) down, plus 1 mm of contact penetration. The paper's stones at level
+    # 0 (2.5 cm), or a terrain whose gap parameter is drawn narrower than the foot.
+    gen = T.GENERATORS[name]
+    seed = data.draw(st.integers(0, 2**16), "seed")
+    if name in NOTCH_PARAM:
+        g = data.draw(st.floats(0.005, 2 * FOOT_RADIUS - 1e-3), "gap")
+        d = data.draw(st.floats(0.0, 1.0), "difficulty")
+        params = {NOTCH_PARAM[name]: (g, g)}
+    else:
+        d, params = 0.0, {}
+    h, notch = notch_nodes(gen, jax.random.key(seed), d, params)
+    deep = h < ndimage.maximum_filter(h, size=7) - 0.5
+    r = round(0.3 / LS)  # nodes away from the tile's edge; and 2 nodes from any pit
+    candidates = np.argwhere(notch & ~ndimage.binary_dilation(deep, iterations=2))
+    candidates = candidates[(candidates.min(1) >= r) & (candidates.max(1) < LN - r)]
+    assert len(candidates), (name, params)
+    i, j = candidates[data.draw(st.integers(0, len(candidates) - 1), "node")]
+    model = tile_model(h, LS)
+    mdata = mujoco.MjData(model)
+    mdata.qpos[:3] = [i * LS, j * LS, h[i - 1 : i + 2, j - 1 : j + 2].max() + FOOT_RADIUS + 0.005]
+    mujoco.mj_step(model, mdata, nstep=300)
+    # Where it came to rest (a notch follows the tops beside it, so it may roll along it):
+    # the lowest top within 3 nodes of that point.
+    i, j = np.clip(np.round(mdata.qpos[:2] / LS).astype(int), 3, LN - 4)
+    around = h[i - 3 : i + 4, j - 3 : j + 4]
+    lowest_top = around[~notch[i - 3 : i + 4, j - 3 : j + 4]].min()
+    bottom = mdata.qpos[2] - FOOT_RADIUS
+    assert abs(mdata.qvel[2]) < 0.05  # at rest
+    assert bottom >= lowest_top - NOTCH_DEPTH - 1e-3, (name, params, bottom, lowest_top)
+
+
+@pytest.mark.parametrize(
+    "name", [n for n, g in T.GENERATORS.items() if "narrow_gap" in inspect.signature(g).parameters]
+)
+def test_a_bad_notch_argument_is_named(name):
+    gen = T.GENERATORS[name]
+    with pytest.raises(ValueError, match=f"{name}: argument 'narrow_gap' must be >= 0"):
+        gen(KEY, 0.0, CFG.tile, narrow_gap=-0.01)
+    with pytest.raises(ValueError, match=f"{name}: argument 'narrow_gap_depth' must be > 0"):
+        gen(KEY, 0.0, CFG.tile, narrow_gap_depth=0.0)
+
+
 @pytest.mark.parametrize("nodes", [201, 4900, 6500])
-def test_mjx_collides_a_foot_with_3x3_cells_at_2cm(nodes):
+def test_mjx_collides_a_foot_with_3x3_cells_at_the_default_resolution(nodes):
     # MJX collides a 2 cm foot with ceil(2 r / spacing) + 1 cells per axis; to_hfield rounds the
     # half extents up by ulps so that the spacing MuJoCo derives is not one ulp short of 2 cm,
     # which made the training grid's 6500 nodes 4 cells (1.8 x the prisms).
@@ -759,9 +976,8 @@ def test_mjx_collides_a_foot_with_3x3_cells_at_2cm(nodes):
 
     h = np.zeros((nodes, 3), np.float32)
     h[0, 0] = 1.0
-    hf = T.to_hfield(T.grid_from_heights(h, horizontal_scale=0.02))
-    assert 2 * hf.size[0] / (nodes - 1) >= 0.02
-    assert hf.size[0] == pytest.approx((nodes - 1) * 0.02 / 2)
+    hf = T.to_hfield(T.grid_from_heights(h, horizontal_scale=LS))
+    assert 2 * hf.size[0] / (nodes - 1) >= LS and hf.size[0] == pytest.approx((nodes - 1) * LS / 2)
     model = robot.build_model(hfield_data=hf.data, hfield_size=hf.size, hfield_pos=hf.pos)
     patches = {k.subgrid_size for k in collision_driver._geom_groups(model) if k.subgrid_size}
-    assert {int(a) for a, _ in patches} == {math.ceil(0.04 / 0.02 - 1e-9) + 1}
+    assert {int(a) for a, _ in patches} == {math.ceil(2 * FOOT_RADIUS / LS - 1e-9) + 1}

@@ -11,11 +11,17 @@ Measures, on whatever device runs it, for each robot count and collision option:
     ``cop_margin`` for the same batch), as a share of one env step.
 
 usage: python bench/bench_env.py --num-envs 4096 8192 --collision feet feet+knees
+       python bench/bench_env.py --num-envs 4096 --horizontal-scale 0.05 0.02 0.01
+
+``--horizontal-scale`` rebuilds the terrain preset at each heightfield resolution (coarsest
+first, so that each row's peak memory is its own): what the cell size costs the whole step
+(``jaxloco.terrain``'s "Pits as built").
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import jax
@@ -106,28 +112,35 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=20)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--terrain", default="TRAINING", help="a TerrainConfig preset name")
+    p.add_argument("--horizontal-scale", type=float, nargs="+", default=None,
+                   help="heightfield resolutions (m) to rebuild the preset at (default: its own)")
     args = p.parse_args()
-    tcfg = getattr(terrain, args.terrain)
-    t = time.perf_counter()
-    grid = terrain.build_grid(jax.random.PRNGKey(0), tcfg)
-    print(f"device {jax.devices()[0].device_kind} jax {jax.__version__}; grid {args.terrain} "
-          f"{tuple(grid.heights.shape)} built in {time.perf_counter() - t:.1f}s", flush=True)
+    preset = getattr(terrain, args.terrain)
+    scales = sorted(args.horizontal_scale or [preset.horizontal_scale], reverse=True)
     rows = []
-    for collision in args.collision:
-        for n in args.num_envs:
-            r = bench(n, collision, args.steps, args.repeats, grid)
-            rows.append(r)
-            print(f"ENV_SPS jaxloco collision={collision} n={n} {r['sps']:.0f} "
-                  f"(compile {r['compile_s']:.1f}s, step {r['step_ms']:.2f} ms, primitives "
-                  f"{r['primitives_ms']:.3f} ms = {100 * r['primitives_share']:.1f}%, peak "
-                  f"{r['peak_gib']} GiB)", flush=True)
-    print("\n| robots | collision | policy steps/s | compile s | step ms | primitives ms (share) "
-          "| peak GiB |\n|---|---|---:|---:|---:|---:|---:|")
+    for scale in scales:
+        tcfg = dataclasses.replace(preset, horizontal_scale=scale)
+        t = time.perf_counter()
+        grid = terrain.build_grid(jax.random.PRNGKey(0), tcfg)
+        jax.block_until_ready(grid.heights)
+        print(f"device {jax.devices()[0].device_kind} jax {jax.__version__}; grid {args.terrain} "
+              f"at {scale} m {tuple(grid.heights.shape)} ({grid.heights.nbytes / 2**20:.0f} MiB) "
+              f"built in {time.perf_counter() - t:.1f}s", flush=True)
+        for collision in args.collision:
+            for n in args.num_envs:
+                r = bench(n, collision, args.steps, args.repeats, grid) | {"scale": scale}
+                rows.append(r)
+                print(f"ENV_SPS jaxloco scale={scale} collision={collision} n={n} "
+                      f"{r['sps']:.0f} (compile {r['compile_s']:.1f}s, step {r['step_ms']:.2f} ms, "
+                      f"primitives {r['primitives_ms']:.3f} ms = "
+                      f"{100 * r['primitives_share']:.1f}%, peak {r['peak_gib']} GiB)", flush=True)
+    print("\n| cell m | robots | collision | policy steps/s | compile s | step ms "
+          "| primitives ms (share) | peak GiB |\n|---|---|---|---:|---:|---:|---:|---:|")
     for r in rows:
         mem = "n/a" if r["peak_gib"] is None else f"{r['peak_gib']:.1f}"
-        print(f"| {r['num_envs']} | {r['collision']} | {r['sps']:,.0f} | {r['compile_s']:.1f} | "
-              f"{r['step_ms']:.2f} | {r['primitives_ms']:.3f} ({100 * r['primitives_share']:.1f}%)"
-              f" | {mem} |")
+        print(f"| {r['scale']} | {r['num_envs']} | {r['collision']} | {r['sps']:,.0f} "
+              f"| {r['compile_s']:.1f} | {r['step_ms']:.2f} "
+              f"| {r['primitives_ms']:.3f} ({100 * r['primitives_share']:.1f}%) | {mem} |")
 
 
 if __name__ == "__main__":

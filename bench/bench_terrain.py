@@ -1,9 +1,11 @@
 """Time the terrain: building the training grid, one height scan for a batch of robots, and what
-the heightfield's resolution costs MJX for a sphere foot. Writes ``bench/results/terrain.md``.
+the heightfield's resolution costs the robot's MJX physics step. Writes
+``bench/results/terrain.md``.
 
 Usage::
 
     JAX_PLATFORMS=cpu python bench/bench_terrain.py [--robots 4096] [--repeats 20] [--no-mjx]
+        [--scales 0.05 0.02 0.01] [--worlds 64] [--steps 10] [--rounds 7]
 
 Jitted functions are called once to compile (reported apart), then timed ``--repeats`` times
 with ``jax.block_until_ready``; tables give the median and the minimum (less sensitive to other
@@ -14,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import math
 import os
 import platform
 import statistics
@@ -107,32 +108,36 @@ scan_tri = jax.jit(
 sample_fn = jax.jit(terrain.sample_heights)
 
 
-def _sphere_model(scale: float, radius: float):
-    import mujoco
+def _robot_model(scale: float, size: float = 4.0):
+    """The A1 (feet colliding, the default) over a ``size`` m heightfield of +-2 cm noise."""
+    from jaxloco import robot
 
-    size = 8.0
     n = round(size / scale)
-    h = np.random.default_rng(0).uniform(-0.05, 0.05, (n, n)).astype(np.float32)
+    h = np.random.default_rng(0).uniform(-0.02, 0.02, (n, n)).astype(np.float32)
     grid = terrain.grid_from_heights(h, horizontal_scale=scale, origin_xy=(-size / 2,) * 2)
-    spec = mujoco.MjSpec()
-    spec.option.timestep = 0.005
-    terrain.add_hfield_to_spec(spec, terrain.to_hfield(grid))
-    body = spec.worldbody.add_body(name="feet", pos=[0.0, 0.0, 0.1])
-    body.add_freejoint()
-    for x, y in ((0.18, -0.13), (0.18, 0.13), (-0.18, -0.13), (-0.18, 0.13)):  # FR FL RR RL
-        body.add_geom(
-            type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0], pos=[x, y, 0.0], mass=0.5
-        )
-    return spec.compile()
+    hf = terrain.to_hfield(grid)
+    return robot.build_model(hfield_data=hf.data, hfield_size=hf.size, hfield_pos=hf.pos)
 
 
-def _mjx_rollout(m, worlds: int, steps: int):
-    """A jitted ``steps``-step vmapped MJX rollout of ``worlds`` copies of ``m`` and its input."""
+def _subgrid(mx) -> str:
+    """The patch of cells MJX collides each foot with, read from MJX's own grouping."""
+    from mujoco.mjx._src import collision_driver
+
+    sizes = {k.subgrid_size for k in collision_driver._geom_groups(mx) if k.subgrid_size}
+    return ", ".join(f"{int(a)} x {int(b)}" for a, b in sorted(sizes))
+
+
+def _mjx_fns(m, worlds: int, steps: int):
+    """Jitted ``steps``-step vmapped MJX rollouts of ``worlds`` robots (physics step; collision
+    alone) and their input."""
     from mujoco import mjx
 
     mx = mjx.put_model(m, impl="jax")
-    dx = jax.vmap(lambda _: mjx.make_data(mx))(jnp.arange(worlds))
-    dx = dx.replace(qpos=dx.qpos.at[:, 2].set(0.05 + 0.02 * jnp.linspace(0, 1, worlds)))
+    d0 = mjx.make_data(mx).replace(qpos=jnp.asarray(m.key_qpos[0]))
+    keys = jax.random.split(jax.random.key(0), worlds)
+    xy = jax.vmap(lambda k: jax.random.uniform(k, (2,), minval=-1.0, maxval=1.0))(keys)
+    dx = jax.vmap(lambda v: d0.replace(qpos=d0.qpos.at[0:2].add(v)))(xy)
+    dx = jax.jit(jax.vmap(mjx.forward, (None, 0)))(mx, dx)
     step = jax.vmap(mjx.step, (None, 0))
     collide = jax.vmap(mjx.collision, (None, 0))
 
@@ -140,38 +145,49 @@ def _mjx_rollout(m, worlds: int, steps: int):
         return step(mx, d), None
 
     def collide_body(d, _):  # collision only; moving the geoms keeps XLA from hoisting it
-        d = collide(mx, d.replace(geom_xpos=d.geom_xpos + 1e-4))
-        return d, None
+        return collide(mx, d.replace(geom_xpos=d.geom_xpos + 1e-5)), None
 
     roll = jax.jit(lambda d: jax.lax.scan(body, d, None, length=steps)[0])
     coll = jax.jit(lambda d: jax.lax.scan(collide_body, d, None, length=steps)[0])
-    kin = jax.jit(jax.vmap(mjx.kinematics, (None, 0)))
-    return roll, coll, kin(mx, dx)
+    return mx, roll, coll, dx
 
 
-def bench_mjx(repeats: int, worlds: int, steps: int, radius: float = 0.02) -> list[str]:
+def bench_mjx(scales, rounds: int, worlds: int, steps: int) -> list[str]:
+    """Per world-step MJX physics and collision times of the robot at each resolution; the
+    scales are timed in turns, ``rounds`` times, so that a disturbance of the shared machine
+    hits all of them alike."""
     import mujoco
 
-    rows = []
-    for scale in (0.1, 0.05, 0.025):
-        m = _sphere_model(scale, radius)
-        cells = math.ceil(2 * radius / scale) + 1
+    fns, rows = {}, []
+    for scale in scales:
+        m = _robot_model(scale)
         d = mujoco.MjData(m)  # MuJoCo C, one world, for reference
+        mujoco.mj_resetDataKeyframe(m, d, 0)
         t0 = time.perf_counter()
-        for _ in range(2000):
-            mujoco.mj_step(m, d)
+        mujoco.mj_step(m, d, nstep=2000)
         c_us = (time.perf_counter() - t0) / 2000 * 1e6
-        roll, coll, dx = _mjx_rollout(m, worlds, steps)
+        mx, roll, coll, dx = _mjx_fns(m, worlds, steps)
         t0 = time.perf_counter()
         jax.block_until_ready(roll(dx))
-        first = time.perf_counter() - t0
         jax.block_until_ready(coll(dx))
-        per = [v / (steps * worlds) * 1e6 for v in _timed(lambda r=roll, d=dx: r(d), repeats)]
-        per_c = [v / (steps * worlds) * 1e6 for v in _timed(lambda c=coll, d=dx: c(d), repeats)]
+        fns[scale] = (roll, coll, dx, _subgrid(mx), time.perf_counter() - t0, c_us)
+    times = {scale: ([], []) for scale in scales}
+    for _ in range(rounds):
+        for scale in scales:
+            roll, coll, dx = fns[scale][:3]
+            for k, fn in enumerate((roll, coll)):
+                t0 = time.perf_counter()
+                jax.block_until_ready(fn(dx))
+                times[scale][k].append((time.perf_counter() - t0) / (steps * worlds) * 1e6)
+    base = min(times[scales[0]][0]), min(times[scales[0]][1])
+    for scale in scales:
+        sub, first, c_us = fns[scale][3:]
+        step_us, coll_us = (min(v) for v in times[scale])
+        med = [statistics.median(v) for v in times[scale]]
         rows.append(
-            f"| {scale} | {cells} x {cells} = {cells * cells} ({2 * cells * cells} prisms) "
-            f"| {first:.1f} s | {per[0]:.1f} us ({per[1]:.1f}) | {per_c[0]:.1f} us "
-            f"({per_c[1]:.1f}) | {c_us:.1f} us |"
+            f"| {scale} | {sub} | {first:.0f} s | {step_us:.1f} us ({med[0]:.1f}) "
+            f"| {step_us / base[0]:.2f} | {coll_us:.1f} us ({med[1]:.1f}) "
+            f"| {coll_us / base[1]:.2f} | {c_us:.1f} us |"
         )
     return rows
 
@@ -180,15 +196,20 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", type=int, default=4096)
     parser.add_argument("--repeats", type=int, default=20)
-    parser.add_argument("--worlds", type=int, default=256)
-    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--worlds", type=int, default=64)
+    parser.add_argument("--steps", type=int, default=10)
+    parser.add_argument(
+        "--scales", type=float, nargs="+", default=[0.05, 0.04, 0.025, 0.02, 0.0125, 0.01],
+        help="heightfield resolutions (m) of the MJX section; the first is the ratios' base",
+    )
+    parser.add_argument("--rounds", type=int, default=7, help="MJX timing turns per scale")
     parser.add_argument("--no-mjx", action="store_true")
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
 
     grid_rows, grid = bench_grid(args.repeats)
     scan_rows = bench_scan(grid, args.robots, args.repeats)
-    mjx_rows = [] if args.no_mjx else bench_mjx(max(3, args.repeats // 2), args.worlds, args.steps)
+    mjx_rows = [] if args.no_mjx else bench_mjx(args.scales, args.rounds, args.worlds, args.steps)
 
     try:
         nproc = subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip()
@@ -216,25 +237,25 @@ def main(argv=None) -> None:
     if mjx_rows:
         lines += [
             "",
-            "## Resolution cost: four 0.02 m sphere feet over an 8 m x 8 m heightfield",
+            "## Resolution cost: the robot's MJX physics step at several heightfield resolutions",
             "",
-            "One free body carries four sphere feet (r = 0.02 m, an A1's stance 0.36 m x 0.26 m) "
-            f'resting on +-5 cm noise. MJX (impl="jax") steps {args.worlds} vmapped worlds '
-            f"{args.steps} times in a `lax.scan` (sim dt 0.005 s); the per world-step time is the "
-            'scan\'s median (min) divided by worlds x steps; "collision only" times '
-            "`mjx.collision` alone the same way. MJX collides each sphere with the "
-            "`(ceil(2 r / s) + 1)^2` cells under its bounding radius, two prisms each. The last "
-            "column is MuJoCo C, one world.",
+            "The A1 (terrain collision `feet`, the default: four 2 cm foot spheres) at its home "
+            "keyframe over a 4 m x 4 m heightfield of +-2 cm noise, at random xy. MJX "
+            f'(impl="jax") steps {args.worlds} vmapped robots {args.steps} physics steps in a '
+            "`lax.scan` (0.005 s each); the per robot-step time is the scan's minimum (median) "
+            "over the turns, divided by robots x steps; the scales are timed in turns "
+            f"({args.rounds}) so that a disturbance hits them alike. \"collision only\" times "
+            "`mjx.collision` alone the same way. MJX collides each foot with a patch of "
+            "`ceil(2 r / s) + 1` cells per axis (read here from MJX's own grouping), two prisms "
+            "per cell. Ratios are to the first row. The last column is MuJoCo C, one robot.",
             "",
-            "| horizontal scale (m) | cells under a foot | MJX compile | MJX step, per world "
-            "| MJX collision only, per world | MuJoCo C step |",
-            "|---|---|---|---|---|---|",
+            "| horizontal scale (m) | cells under a foot | MJX compile | MJX step, per robot "
+            "| ratio | MJX collision only, per robot | ratio | MuJoCo C step |",
+            "|---|---|---|---|---|---|---|---|",
             *mjx_rows,
             "",
-            "The collision-only column isolates what the resolution costs: it follows the prism "
-            "count (equal at 0.1 and 0.05 m for a 2 cm foot, about 2.25 x at 0.025 m). On this "
-            "CPU the whole step is dominated by the rest of the pipeline (the constraint solver "
-            "with up to 4 contacts per foot), so its differences are within run-to-run noise.",
+            "On a GPU run `python bench/bench_env.py --num-envs 4096 --horizontal-scale 0.05 "
+            "0.02 0.01` (the whole environment on the training grid at each resolution).",
         ]
     text = "\n".join(lines) + "\n"
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -29,7 +29,8 @@ sits at the centre of its ``horizontal_scale``-wide pixel, local coordinates
 generator keeps a flat square platform of ``platform_size`` (legged_gym: 3 m) at the tile centre,
 the spawn point. A parameter written ``(v0, v1)`` is the value at difficulty 0 and at difficulty 1,
 linear in between. Lengths that define a feature (stone, gap, step, beam, slot) are rounded to whole
-cells (half up) the way legged_gym counts pixels; a gap or slot is at least one cell.
+cells (half up) the way legged_gym counts pixels, and built so that MuJoCo's surface has them: a gap
+has one node fewer than its cells, the feature beside it one more ("Pits as built" below).
 
 Training terrains (the paper's six; legged_gym's parameters; ``d`` = difficulty):
 
@@ -41,7 +42,7 @@ name            geometry                                   grows with difficulty
 ``rough``       ``smooth``'s slope plus uniform noise on   slope 0 -> 0.4; noise half-range
                 a 0.2 m lattice, 5 mm steps, bilinear      0.025 -> 0.075 m (legged_gym: 0.05 at
                                                            every level)
-``stairs_up``   pyramid of 0.31 m steps (0.30 m at 5 cm    step height 0.05 + 0.18 d m
+``stairs_up``   pyramid of 0.31 m steps (0.32 m at 2 cm    step height 0.05 + 0.18 d m
                 cells), platform lowest: walking out climbs
 ``stairs_down`` the same, platform highest                 step height 0.05 + 0.18 d m
 ``discrete``    20 rectangles of 1-2 m, heights from       h = 0.05 + 0.2 d m
@@ -65,7 +66,7 @@ name                    geometry                              grows with difficu
                         (the platform's level)                per pallet
 ``circles``             disc stones on a square lattice over  diameter 0.60 -> 0.30, edge gap
                         a pit of ``pit_depth``, whole cells,  0.05 -> 0.20, centre jitter
-                        gaps at least one cell                0 -> 0.05, top +-(0.01 -> 0.08) m
+                        one pit node at least between discs   0 -> 0.05, top +-(0.01 -> 0.08) m
 ``small_stones``        the stones lattice, smaller, denser   size 0.30 -> 0.15, gap 0.05 -> 0.15,
                                                               shift 0 -> 0.05, height 0.01 -> 0.05
 ``pits``                one square hole per 1 m lattice       hole 0.10 -> 0.50 m, depth
@@ -91,30 +92,64 @@ level: each stone's top is uniform in ``[-height, height]``. Between stones lies
 ``pit_depth`` (1 m) below the platform. The lattice puts one stone on the tile centre; the
 platform is overlaid on the stones it covers.
 
-Resolution. The default ``horizontal_scale`` is 0.05 m. MJX collides a geom with the
-``(ceil(2 r / s) + 1)^2`` cells under its bounding radius ``r``: for a 2 cm foot sphere that is
-2 x 2 cells at 0.1 m and at 0.05 m but 3 x 3 at 0.025 m (2.25 x the prisms); for a 0.12 m calf
-capsule 36 cells at 0.05 m, 121 at 0.025 m; the grid itself is 4 x larger at 0.025 m.
-Measured on CPU (``bench/results/terrain.md``): MJX's collision of four 2 cm feet with the
-heightfield takes the same time at 0.1 and 0.05 m and 2.1 x at 0.025 m, a few per cent of a whole
-MJX step either way. At 0.05 m the table rounds to whole cells: level 0 is stones of 18 cells
-(0.90 m) with a 1-cell gap (0.05 m: 2.5 cm rounds up to one cell below the stone tops, so a gap
-is always present), level 9 is exactly 8 / 4 / 2 cells (0.40 / 0.20 / 0.10 m).
-``horizontal_scale = 0.025`` represents level 0 (37 / 1 cells) almost exactly. MuJoCo
-triangulates each cell, so a wall between a stone node and a pit node is a slope one cell wide: the
-hole is ``(gap + s)`` wide at the stone tops, ``gap`` wide half-way down and ``(gap - s)`` at the
-bottom (Isaac Gym's trimesh made such walls vertical).
+Pits as built
+-------------
+MuJoCo and MJX collide a heightfield as two triangular prisms per cell, so the surface between a
+walkable node and a pit node is a slope one cell wide: a run of ``k`` pit nodes opens ``k + 1``
+cells at the top and ``k - 1`` at the bottom, and a single pit node is a V. Every generator
+therefore gives a gap ``round(gap / s) - 1`` nodes (half up) and the feature beside it (stone,
+beam, board, disc, land) one node more than its own cells, the pitch unchanged: the opening at the
+top and the feature's flat top are both the nominal within half a cell (the holes of ``pits`` and
+the trenches of ``gaps`` alike). A gap narrower than ``narrow_gap`` (0.04 m, the A1's foot
+diameter; of the table's levels only level 0's 2.5 cm), or one that rounds to fewer than two
+cells (it would open twice as wide), is a notch instead: at least one node, ``narrow_gap_depth``
+(1 cm) below the lowest top within reach, on every terrain that has gaps. A gap that the platform
+or the tile's edge would cut (narrower than its kind, down to a one-node V at the seam of two
+tiles each made alone) is filled: to the platform's level, the ring's (``stones_stairs_*``) or the
+pallet's top. ``docs/terrains/slot_cross_section.png`` (``bench/pits.py``) is a slot as built, a
+2 cm foot sphere dropped on it:
 
-Narrow gaps. A gap narrower than a foot (``narrow_gap`` = 0.04 m, the A1's foot diameter; of the
-table's levels only level 0's 2.5 cm, level 1's is 4.4 cm) is not a pit for the foot: in the paper
-(vertical walls, exact widths) a 2 cm foot cannot enter a 2.5 cm gap, and level 0 is nearly flat. A
-one-cell gap 1 m deep becomes, once triangulated, a V-groove 10 cm wide at the top into which a
-foot sphere wedges deeply. So the nodes of a gap narrower than ``narrow_gap`` lie only
-``narrow_gap_depth`` (1 cm) below the lowest stone top around them (the 3 x 3 neighbourhood); wider
-gaps keep the pit. The same holds on the out-of-domain terrains built on the paper's stones
-(``stones_rough``, ``stones_stairs_up``, ``stones_stairs_down``), whose level 0 has the table's 2.5
-cm gaps too: there the lowest top is that of the noisy stone, or of the lower ring where a gap
-separates two rings.
+.. image:: ../docs/terrains/slot_cross_section.png
+
+The resolution, ``horizontal_scale = 0.02`` by default, is chosen by measurement
+(``bench/pits.py`` -> ``bench/results/pits.md``, ``bench/bench_terrain.py`` ->
+``bench/results/terrain.md``; MuJoCo 4.0 C and MJX ``impl="jax"`` on the CPU):
+
+* The law. One pit node opens two cells, so an opening matches a gap within half a cell only if
+  the gap is at least 1.5 cells: the paper's level 1 (4.4 cm) needs ``s <= 2.9`` cm. At 5 cm cells
+  levels 1 and 2 (4.4, 6.4 cm) could only be notches or 10 cm V's, and a 2 cm foot of 3.1 kg
+  (a quarter of the A1) dropped on a 10 cm V wedges 0.65 m down and stays there pulled up with
+  twice its weight (the funnel of issue 44: the stones never trained past level 1).
+* The cost. MJX collides a 2 cm foot with ``ceil(2 r / s) + 1`` cells per axis: 2 x 2 at 5 and
+  4 cm, 3 x 3 from 2.5 to 2 cm, 5 x 5 at 1.25 and 1 cm. The robot's MJX physics step (64 robots,
+  feet colliding; two runs on the shared 2-core machine) took 46-57 us per robot at 5 cm,
+  55-74 us at 2 cm (1.18-1.29 x; the collision alone 1.5-2.0 x) and 87-135 us at 1 cm
+  (1.9-2.35 x; collision 3.3-5.1 x). ``to_hfield`` rounds the half extents up
+  by ulps, else a spacing one ulp short of 2 cm gave the training grid a 4 x 3 patch. Memory: the
+  training grid with its border (130 m x 98 m) is 5.1 M nodes at 5 cm, 31.9 M at 2 cm, 127 M at
+  1 cm, float32, held twice on the device (the grid, MJX's hfield): 41 MB, 255 MB, 1 GB. On a GPU:
+  ``python bench/bench_env.py --num-envs 4096 --horizontal-scale 0.05 0.02 0.01``.
+* The choice: 2 cm, the finest cell with MJX's 3 x 3 patch. The paper's stones then open 4, 6, 8,
+  10, 12, 14, 16, 18, 20 cm at levels 1-9 (nominal 4.4, 6.4, 8.3, ..., 20) and level 0 is a notch
+  a dropped foot rests on 0.5 cm down (and leaves when pulled); each OOD gap opens its nominal
+  within 1 cm (level 0's 5 cm gaps of ``small_stones``, ``pallets``, ``circles``, ``gaps``: 6 cm,
+  the half-up tie). Box geoms (vertical walls) would add a collision pair per box and foot,
+  thousands on the training grid (MJX's ``max_geom_pairs`` culls them only with a top-k over all
+  pairs each step); a second, finer heightfield over the pit terrains alone would save memory but
+  not time (MJX collides every foot with every heightfield, 4 + 9 cells at 5 + 2 cm).
+
+What no heightfield removes: walls still slope over one cell, so a hole a little wider than the
+foot narrows below the foot's width part-way down and catches it there. Measured at 2 cm (MuJoCo
+C, ``bench/results/pits.md``): a 4 cm opening (stones level 1, one pit node) holds the dropped
+foot 3-4 cm down, a 6 cm opening (level 2) 0.55 m down, from 8 cm (level 3) it falls to the floor;
+a foot caught so does not come out pulled up with twice its weight. With vertical walls (the
+paper's Isaac Gym trimesh) the same foot would fall to the floor: a foot inside such a gap is lost
+either way. What the build fixes is the width in which a foot is caught, no longer one cell wider
+than the gap; 1 cm cells would narrow the band of such openings to 4 and 5 cm (a 6 cm one lets
+the foot fall to the floor) at about twice the physics.
+
+Sampling. ``sample_heights`` and ``height_scan`` read the same array at any resolution: exactly
+MuJoCo's surface with ``method="triangle"``, within a quarter of the cell's twist bilinearly.
 
 The grid
 --------

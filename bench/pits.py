@@ -22,6 +22,7 @@ import argparse
 import datetime
 import functools
 import inspect
+import sys
 from pathlib import Path
 
 import jax
@@ -305,10 +306,12 @@ def main(argv=None) -> None:
     if not args.no_figure:
         figure(FIGURE)
     tile = terrain.TileSpec(4.0, terrain.TRAINING.horizontal_scale, platform_size=1.0)
+    given = sys.argv[1:] if argv is None else list(argv)
+    cmd = " ".join(["JAX_PLATFORMS=cpu python bench/pits.py", *given])
     lines = [
         "# Pits as built",
         "",
-        f"- Command: `JAX_PLATFORMS=cpu python bench/pits.py {' '.join(argv or [])}`".rstrip(),
+        f"- Command: `{cmd}`",
         f"- Date: {datetime.date.today().isoformat()}; mujoco {mujoco.__version__}, "
         f"jax {jax.__version__}",
         "",

@@ -18,10 +18,20 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from scipy import ndimage  # noqa: E402
 
 from jaxloco import terrain  # noqa: E402
 
 CMAP = "terrain"
+
+
+def _min_pool(h, pixels):
+    """``h`` reduced to at most ``pixels`` per side by the minimum of each block, so that gaps a
+    few nodes wide stay visible (a plain stride or nearest-neighbour drops them)."""
+    f = max(1, -(-max(h.shape) // pixels))
+    nx, ny = (-(-d // f) * f for d in h.shape)
+    padded = np.pad(h, ((0, nx - h.shape[0]), (0, ny - h.shape[1])), mode="edge")
+    return padded.reshape(nx // f, f, ny // f, f).min(axis=(1, 3))
 
 
 def _tiles(key, names, levels, config):
@@ -47,7 +57,7 @@ def render_family(key, names, levels, config, path, title):
         for c, name in enumerate(names):
             ax = axes[r, c]
             im = ax.imshow(
-                tiles[r][c].T,
+                _min_pool(tiles[r][c], 96).T,
                 origin="lower",
                 cmap=CMAP,
                 extent=(-half, half, -half, half),
@@ -79,7 +89,12 @@ def render_stones_profile(key, config, path):
     fig, axes = plt.subplots(2, 1, figsize=(8, 4), sharex=True, layout="constrained")
     for ax, level, row in zip(axes, levels, tiles, strict=True):
         t = row[0]
-        j = int(np.argmax((t > -0.5).sum(axis=0) * (np.abs(x) > config.platform_size / 2)))
+        # the line along x with the most stone nodes (level 0's notches read as gaps), off the
+        # platform and off the tile's edge (where cut gaps are filled)
+        gaps = (t < -0.5) | (t < ndimage.maximum_filter(t, size=3) - 0.005)
+        score = (~gaps).sum(axis=0) * (np.abs(x) > config.platform_size / 2)
+        score[:4] = score[-4:] = 0
+        j = int(np.argmax(score))
         ax.plot(x, t[:, j], "-", lw=0.8)
         ax.plot(x, t[:, j], ".", ms=2)
         ax.set_ylabel(f"level {level}\nz (m)", fontsize=8)
@@ -92,10 +107,11 @@ def render_stones_profile(key, config, path):
     plt.close(fig)
 
 
-def render_grid(key, config, path, stride=4):
-    """The whole curriculum grid (every ``stride``-th node)."""
+def render_grid(key, config, path, pixel=0.2):
+    """The whole curriculum grid (block minima ``pixel`` m apart)."""
+    stride = max(1, round(pixel / config.horizontal_scale))
     grid = terrain.build_grid(key, config)
-    h = np.asarray(grid.heights)[::stride, ::stride]
+    h = _min_pool(np.asarray(grid.heights), -(-max(grid.heights.shape) // stride))
     s = config.horizontal_scale * stride
     ox, oy = np.asarray(grid.origin_xy)
     extent = (ox, ox + (h.shape[0] - 1) * s, oy, oy + (h.shape[1] - 1) * s)
@@ -134,7 +150,7 @@ def main(argv=None):
         levels,
         cfg,
         args.out / "training.png",
-        "training terrains (8 m tiles, 5 cm cells)",
+        f"training terrains ({cfg.tile_size:g} m tiles, {cfg.horizontal_scale * 100:g} cm cells)",
     )
     render_family(
         key,

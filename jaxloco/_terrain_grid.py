@@ -117,8 +117,12 @@ EVALUATION = TerrainConfig(
 """All training and OOD terrains, equal weights, 10 levels (evaluate one level at a time with
 ``build_grid(key, EVALUATION, levels=(L,))``)."""
 
-FLAT = TerrainConfig(num_levels=1, types=("flat",), proportions=(1.0,), max_init_level=0)
-"""One flat tile."""
+FLAT = TerrainConfig(
+    num_levels=1, types=("flat",), proportions=(1.0,), max_init_level=0, horizontal_scale=0.05
+)
+"""One flat tile, of 5 cm cells: with no pits the finer default buys nothing, and the cell size
+changes the contact even on flat ground (a foot touches more prisms at 2 cm: 2-3 active contacts
+in MJX instead of 1-2), so flat ground stays what ``policies/flat-mlp`` was trained on."""
 
 TEST = TerrainConfig(
     tile_size=4.0,

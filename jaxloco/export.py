@@ -45,6 +45,7 @@ Example::
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Callable
@@ -308,7 +309,8 @@ def build_world_model(
 
     The terrain is the evaluation's (``jaxloco.evaluation.build_eval_grid``): copies of the
     ``(terrain, level)`` tile along +x, ``length_m`` of them, inside a flat 5 m border; the tiles
-    are those of ``terrain_seed`` (evaluation: 1, training: 0).
+    are those of ``terrain_seed`` (evaluation: 1, training: 0), at the evaluation's cells, but
+    ``"flat"`` at the ``FLAT`` preset's (5 cm: the cell size changes a foot's contacts).
 
     Args:
       meta: the policy's ``policy.json`` dict (``terrain_collision``, ``sim_dt``,
@@ -331,6 +333,8 @@ def build_world_model(
     from jaxloco import terrain as terrain_lib
 
     cfg = terrain_lib.EVALUATION
+    if terrain == "flat":  # flat ground as the FLAT preset trains on it (its 5 cm cells)
+        cfg = dataclasses.replace(cfg, horizontal_scale=terrain_lib.FLAT.horizontal_scale)
     if terrain not in terrain_lib.GENERATORS:
         raise ValueError(f"build_world_model: argument 'terrain' is {terrain!r}; expected one of "
                          f"{sorted(terrain_lib.GENERATORS)}")

@@ -148,6 +148,13 @@ either way. What the build fixes is the width in which a foot is caught, no long
 than the gap; 1 cm cells would narrow the band of such openings to 4 and 5 cm (a 6 cm one lets
 the foot fall to the floor) at about twice the physics.
 
+The cell also changes a foot's contact on flat ground: the foot touches more prisms, 2-3 active
+contacts per foot in MJX at 2 cm (1-2 at 5 cm, 4 at 1 cm; in MuJoCo C up to 7). A policy
+trained at 5 cm walks differently at 2 cm (``policies/flat-mlp`` on flat ground, 5 s at 1 m/s:
+3.48 m at 5 cm, 2.93 m at 2 cm, 1.74 m at 1 cm in MuJoCo C; MJX tracking error 0.27 -> 0.37 m/s):
+a policy is evaluated at the cell it was trained on, or retrained. ``FLAT`` (no pits) keeps 5 cm
+cells, and so does the player's flat world (``jaxloco.export.build_world_model``).
+
 Sampling. ``sample_heights`` and ``height_scan`` read the same array at any resolution: exactly
 MuJoCo's surface with ``method="triangle"``, within a quarter of the cell's twist bilinearly.
 

@@ -306,7 +306,9 @@ def test_the_step_reproduces_its_golden_values(fns, start):
     after commit 63551c2 gave level 0 of S+R, S+SU and S+SD their narrow-gap floor: then only
     the robots on those three terrains, 12-14 of 15, differed from it; the ``heading_error``
     metric was added to it later, every other value kept, which the new step matched within
-    the tolerances below, 2 x 1e-6 relative at most). The earlier splits agreed with it bit
+    the tolerances below, 2 x 1e-6 relative at most; and again when every gap was built as
+    wide as its nominal (issue 44): then only the robots on beams, pallets, circles, small
+    stones, pits and gaps, 6-11 of 15, differed from it). The earlier splits agreed with it bit
     for bit on this CPU; the tolerance leaves room for another XLA build or CPU. The height
     scan gets a wider one: a scan point on a step edge turns a rounding-sized change of the base
     position into a height change scaled by the edge's slope (on another CPU, 2 of 2805 heights

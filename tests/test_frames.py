@@ -64,7 +64,10 @@ def test_wrong_shape_names_the_argument():
 
 # Quaternion components: continuous values plus the exact ones of the degenerate orientations
 # (0, +-1/2, +-1/sqrt(2)), so that vertical x axes, exactly representable, come up often.
-_exact = st.sampled_from([0.0, 0.5, -0.5, math.sqrt(0.5), -math.sqrt(0.5), 1.0, -1.0])
+# (each a float32 value: hypothesis refuses a float64 element that float32 would round, which it
+# drew only now and then, so the test failed at random)
+_R = float(np.float32(math.sqrt(0.5)))
+_exact = st.sampled_from([0.0, 0.5, -0.5, _R, -_R, 1.0, -1.0])
 quat_st = hnp.arrays(np.float32, (4,), elements=st.one_of(
     _exact, st.floats(-1.0, 1.0, width=32, allow_subnormal=False))).filter(
     lambda q: np.linalg.norm(q) > 1e-3).map(lambda q: (q / np.linalg.norm(q)).astype(np.float32))

@@ -385,10 +385,12 @@ def _documented_train_commands() -> list[list[str]]:
         text = sh.read_text().replace("\\\n", " ")
         text = text.replace('"${args[@]}"', "--preset paper --iterations 60")
         text = text.replace('"$@"', "").replace('"$enc"', "mlp")
+        text = re.sub(r'"\$\{\w+\[@\]\}"', "", text)  # other word lists (gpu.sh curve's sets)
+        text = re.sub(r'\$\{\w+:-\}', "", text)  # an empty default: no words
         text = re.sub(r'\$\(\([^)]*\)\)|"?\$\{?\w+(:-\d+)?\}?"?', "60", text)
         for line in text.splitlines():
             if "examples/train.py" in line and not line.lstrip().startswith("#"):
-                cmd = line.split("examples/train.py", 1)[1].split("2>&1")[0]
+                cmd = re.split(r"2>&1|\s>\s", line.split("examples/train.py", 1)[1])[0]
                 commands.append(shlex.split(cmd))
     return commands
 

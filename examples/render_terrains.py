@@ -18,7 +18,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy import ndimage  # noqa: E402
 
 from jaxloco import terrain  # noqa: E402
 
@@ -32,6 +31,13 @@ def _min_pool(h, pixels):
     nx, ny = (-(-d // f) * f for d in h.shape)
     padded = np.pad(h, ((0, nx - h.shape[0]), (0, ny - h.shape[1])), mode="edge")
     return padded.reshape(nx // f, f, ny // f, f).min(axis=(1, 3))
+
+
+def _max3(h):
+    """The maximum over each node's 3 x 3 neighbourhood (edges mirrored), in numpy alone."""
+    p = np.pad(h, 1, mode="symmetric")
+    n, m = h.shape
+    return np.max([p[i:i + n, j:j + m] for i in range(3) for j in range(3)], axis=0)
 
 
 def _tiles(key, names, levels, config):
@@ -91,7 +97,7 @@ def render_stones_profile(key, config, path):
         t = row[0]
         # the line along x with the most stone nodes (level 0's notches read as gaps), off the
         # platform and off the tile's edge (where cut gaps are filled)
-        gaps = (t < -0.5) | (t < ndimage.maximum_filter(t, size=3) - 0.005)
+        gaps = (t < -0.5) | (t < _max3(t) - 0.005)
         score = (~gaps).sum(axis=0) * (np.abs(x) > config.platform_size / 2)
         score[:4] = score[-4:] = 0
         j = int(np.argmax(score))

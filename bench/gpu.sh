@@ -14,8 +14,9 @@
 #   train       the paper's run resumed from its committed state (policies/paper-footmap-attention,
 #               or $FROM) until the time left less the export margin, exported to $OUT/<run>.tgz;
 #               ENCODER=mlp trains the MLP baseline (policies/paper-mlp) up to the paper's
-#               method's iterations (the same env steps); no state: a new run of the preset;
-#               $ITERATIONS caps the run's iterations (counted from its start)
+#               method's iterations (the same env steps); no state (FROM=none): a new run of
+#               the preset; $ITERATIONS caps the run's iterations (counted from its start);
+#               $TRAIN_SETS: more --set words for the run (a new run's, or changes on resume)
 #   evaluate    the paper's full protocol in parts (bench/protocol.py) for the committed state of
 #               $EVAL_RUNS (default policies/paper-footmap-attention), going on from the parts
 #               committed under docs/results/protocol/; new part CSVs in $OUT/protocol.tgz
@@ -132,7 +133,7 @@ task_train() {  # task_train BUDGET_S
     local limit=$(( budget - (SECONDS - start) - EXPORT_MARGIN_S ))
     [ "$limit" -gt 60 ] || { echo "train: only ${limit} s left; not started" | tee -a "$OUT/log"; return 1; }
     timeout $(( limit + 30 )) python3 examples/train.py "${args[@]}" --run-dir "$run" \
-      --set checkpoint_every=50 --set log_every=10 "$@" --no-progress --time-limit "$limit" \
+      --set checkpoint_every=50 --set log_every=10 ${TRAIN_SETS:-} "$@" --no-progress --time-limit "$limit" \
       2>&1 | tee -a "$OUT/log"
   }
   train_once "${sets[@]}"; rc=$?

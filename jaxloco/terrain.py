@@ -119,7 +119,7 @@ The resolution, ``horizontal_scale = 0.02`` by default, is chosen by measurement
   the gap is at least 1.5 cells: the paper's level 1 (4.4 cm) needs ``s <= 2.9`` cm. At 5 cm cells
   levels 1 and 2 (4.4, 6.4 cm) could only be notches or 10 cm V's, and a 2 cm foot of 3.1 kg
   (a quarter of the A1) dropped on a 10 cm V wedges 0.65 m down and stays there pulled up with
-  twice its weight (the funnel of issue 44: the stones never trained past level 1).
+  twice its weight (the funnel that kept the stones terrain from training past level 1).
 * The cost. MJX collides a 2 cm foot with ``ceil(2 r / s) + 1`` cells per axis: 2 x 2 at 5 and
   4 cm, 3 x 3 from 2.5 to 2 cm, 5 x 5 at 1.25 and 1 cm. The robot's MJX physics step (64 robots,
   feet colliding; two runs on the shared 2-core machine) took 46-57 us per robot at 5 cm,

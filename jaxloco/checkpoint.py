@@ -27,6 +27,7 @@ one on one line (``on_skip``), unless a step was asked for.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import io
 import math
@@ -656,6 +657,7 @@ def load_policy(
     *,
     obs_example=None,
     on_skip: _SkipFn | None = None,
+    compute_dtype: str | None = None,
 ) -> LoadedPolicy:
     """The deterministic policy of a run directory or of a policy directory: the one loader.
 
@@ -676,9 +678,13 @@ def load_policy(
         checkpoint's observation spec; checkpoints written before they recorded one need it).
       on_skip: ``f(run_dir, step, why)`` for each skipped checkpoint (default: one line on
         stderr).
+      compute_dtype: the network's arithmetic (``"float32"`` or ``"bfloat16"``) in place of the
+        run's ``network.compute_dtype``; the parameters are float32 either way (default: the
+        run's own, as it trained).
 
     Returns:
-      The :class:`LoadedPolicy`, on the default device.
+      The :class:`LoadedPolicy`, on the default device; its ``config`` holds the arithmetic it
+      runs.
 
     Raises:
       jaxloco.config.ConfigError: ``config.json`` is missing or invalid.
@@ -690,6 +696,9 @@ def load_policy(
     from jaxloco.rundir import holder
 
     config = load_config(run_dir)
+    if compute_dtype is not None:
+        config = dataclasses.replace(
+            config, network=dataclasses.replace(config.network, compute_dtype=compute_dtype))
     ppo = make_stage_ppo(config)
     state, got = restore_train_state(run_dir, ppo, obs_example, step, on_skip=on_skip)
     who = holder(run_dir)

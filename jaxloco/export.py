@@ -138,11 +138,15 @@ def load_deterministic_policy(
       17, 11, 4)) -> (B, 12)`` actions, pure and jit-able (the normaliser and the parameters are
       closed over; the critic's privileged inputs are fed zeros, the actor never reads them);
       the run's ``TrainConfig``; the step loaded (all read by
-      :func:`jaxloco.checkpoint.load_policy`).
+      :func:`jaxloco.checkpoint.load_policy`). The network runs in float32 whatever arithmetic
+      it trained in (``network.compute_dtype``, which the returned config then says is
+      ``"float32"``): ONNX Runtime has no bfloat16 kernels for the attention's einsum on the CPU,
+      and a deployed policy is better served by the exact forward of its float32 parameters.
     """
     from jaxloco import checkpoint
 
-    loaded = checkpoint.load_policy(run_dir, step, obs_example=_obs_example())
+    loaded = checkpoint.load_policy(run_dir, step, obs_example=_obs_example(),
+                                    compute_dtype="float32")
     return loaded.act, loaded.config, loaded.step
 
 

@@ -64,6 +64,8 @@ def _random_observations(n: int, seed: int = 0):
 @pytest.mark.parametrize("run", [FLAT, ATTENTION], ids=["mlp", "footmap_attention"])
 def test_onnx_equals_jax_policy(run, tmp_path):
     fn, config, _ = export.load_deterministic_policy(run)
+    # the paper's policy trained in bfloat16; exported, it runs its float32 forward
+    assert config.network.compute_dtype == "float32"
     jax_policy = jax.jit(fn)
     onnx_policy = _onnx_policy(export.to_onnx(jax_policy, tmp_path / "policy.onnx"))
     # real observations: the ONNX policy walking in C MuJoCo; random ones beside them

@@ -33,7 +33,7 @@ def test_a_plain_pytest_run_collects_the_examples():
     )
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     items = out.stdout.splitlines()
-    # (the terrain examples live in its stage modules since the split: _terrain_generators ...)
-    for name in ("stability", "_terrain_generators", "robot", "normalization", "ppo",
-                 "distributions"):
+    # (the terrain examples live in its stage modules since the split: the generators' rooms)
+    for name in ("stability", "_terrain_generators/_tile", "_terrain_generators/_stones", "robot",
+                 "normalization", "ppo", "distributions"):
         assert any(i.startswith(f"jaxloco/{name}.py::") for i in items), name

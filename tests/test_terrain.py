@@ -12,6 +12,7 @@ import functools
 import importlib
 import inspect
 import math
+import pkgutil
 import textwrap
 
 import chex
@@ -26,6 +27,7 @@ from hypothesis import strategies as st
 from scipy import ndimage
 
 from jaxloco import terrain as T
+from jaxloco._terrain_generators import _signature as SIG
 from jaxloco.footmap import scan_grid
 
 KEY = jax.random.key(7)
@@ -707,14 +709,50 @@ def test_config_tile_is_the_grids_tile_and_shares_its_defaults():
         T.TerrainConfig(platform_size=0.0)
 
 
-def test_generator_docstrings_are_the_written_ones():
-    # Nothing edits a docstring at import: each generator's __doc__ is the one in its source,
-    # and it documents the shared arguments itself.
+def test_the_shared_arguments_are_documented_once_and_in_every_generator():
+    # Written once: no generator's own (source) docstring documents key, difficulty, tile or the
+    # notch arguments; its public docstring has them, first in Args (the notch ones last) in the
+    # words of _signature._ARGS / _NOTCH_ARGS, one entry per parameter in the signature's order,
+    # and a Returns section with the tile's shape.
+    shared = {"key", "difficulty", "tile", "narrow_gap", "narrow_gap_depth"}
     for name, gen in T.GENERATORS.items():
         (node,) = ast.parse(textwrap.dedent(inspect.getsource(gen))).body
-        assert gen.__doc__ == ast.get_docstring(node, clean=False), name
-        for arg in ("key:", "difficulty:", "tile:"):
-            assert f"\n      {arg}" in gen.__doc__, (name, arg)
+        written = ast.get_docstring(node)
+        assert not {a for a in shared if f"\n  {a}:" in written}, name
+        doc = inspect.getdoc(gen)
+        args = doc.split("\nArgs:\n")[1].split("\n\n")[0]
+        assert [line.split(":")[0].strip() for line in args.splitlines()
+                if not line.startswith("    ")] == list(inspect.signature(gen).parameters), name
+        for a, (used, unused) in SIG._ARGS.items():
+            assert any("\n".join(SIG._indent([e])) in args for e in (used, unused)), (name, a)
+        if "narrow_gap" in inspect.signature(gen).parameters:
+            assert args.endswith("\n".join(SIG._indent(list(SIG._NOTCH_ARGS)))), name
+        assert "\nReturns:\n  ``(n, n)``" in doc, name
+
+
+def _unused(gen, arg):
+    """Whether the docstring says the shared input ``arg`` (or the tile's pit_depth) is unused."""
+    doc = inspect.getdoc(gen)
+    entry = next(line for line in doc.splitlines() if line.startswith(f"  {arg}:"))
+    rest = doc[doc.index(entry) + len(entry):].split("\n  ")[0]
+    return ("pit_depth`` is" if arg == "tile" else "(unused)") in entry + rest
+
+
+@pytest.mark.parametrize("name", ALL_TYPES)
+def test_what_the_docs_call_unused_changes_nothing_and_the_rest_changes_the_tile(name):
+    # The docs' "(unused)" is true: an unused key, difficulty or pit depth changes no height;
+    # every input not called unused changes some tile (at the hardest level, a few keys).
+    gen, spec = T.GENERATORS[name], T.TileSpec(2.0, 0.05, platform_size=0.5, pit_depth=0.5)
+    keys = [jax.random.key(k) for k in range(4)]
+    base = np.asarray(gen(keys[0], 1.0, spec))
+    variants = {
+        "key": [gen(k, 1.0, spec) for k in keys[1:]],
+        "difficulty": [gen(keys[0], 0.5, spec)],
+        "tile": [gen(keys[0], 1.0, dataclasses.replace(spec, pit_depth=0.9))],
+    }
+    for arg, outs in variants.items():
+        same = all(np.array_equal(base, o) for o in outs)
+        assert same == _unused(gen, arg), (name, arg)
 
 
 # -- the layout: one stage per private module, terrain.py the public face ---------------------
@@ -729,17 +767,30 @@ MAY_IMPORT = {
 }
 
 
-def _module_tree(stage):
-    return ast.parse(inspect.getsource(importlib.import_module(f"jaxloco.{stage}")))
+def _stage_modules(stage):
+    """A stage's module, or a package stage's modules: its ``__init__`` and its rooms."""
+    mod = importlib.import_module(f"jaxloco.{stage}")
+    rooms = pkgutil.iter_modules(getattr(mod, "__path__", []), f"{mod.__name__}.")
+    return [mod] + [importlib.import_module(r.name) for r in rooms]
+
+
+def _module_tree(mod):
+    return ast.parse(inspect.getsource(mod))
+
+
+def test_the_generators_stage_is_a_package_of_rooms():
+    # the reader below sees the rooms, not just the package's face
+    rooms = {m.__name__.rsplit(".")[-1] for m in _stage_modules("_terrain_generators")}
+    assert {"_tile", "_signature", "_stones"} <= rooms, rooms
 
 
 @pytest.mark.parametrize("stage", STAGES)
 def test_each_stage_imports_only_the_stages_before_it_and_no_mujoco(stage):
-    tree = _module_tree(stage)
-    top = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)]
+    top = [n for mod in _stage_modules(stage) for n in _module_tree(mod).body
+           if isinstance(n, ast.Import | ast.ImportFrom)]
     names = {a.name for n in top if isinstance(n, ast.Import) for a in n.names}
     names |= {n.module for n in top if isinstance(n, ast.ImportFrom) and n.module}
-    stages = {m.split(".")[-1] for m in names if m.startswith("jaxloco._terrain")}
+    stages = {m.split(".")[1] for m in names if m.startswith("jaxloco._terrain")} - {stage}
     assert stages == MAY_IMPORT[stage], (stage, stages)
     assert not {m for m in names if m.split(".")[0] in ("mujoco", "flax", "optax")}, names
 
@@ -766,9 +817,9 @@ def test_terrain_reexports_every_public_name_of_its_stages_and_each_constant_is_
     # test_api_docs reads constant docstrings from terrain.py's own source, where the names are
     # now imported: check them where they are assigned.
     seen = {}
-    for stage in STAGES:
-        mod = importlib.import_module(f"jaxloco.{stage}")
-        for name, documented in _defined_names(_module_tree(stage)).items():
+    for mod in (m for stage in STAGES for m in _stage_modules(stage)):
+        stage = mod.__name__
+        for name, documented in _defined_names(_module_tree(mod)).items():
             assert name in T.__all__ and getattr(T, name) is getattr(mod, name), (stage, name)
             assert documented, f"{stage}.{name}: constant without a docstring"
             seen[name] = stage

@@ -7,12 +7,13 @@ is in the yaw-aligned base frame ``Y_`` (see ``jaxloco.frames``). The level upda
 Layout
 ------
 This module is the public face; import every name from it. The code lives in four private
-modules, one per stage, each importing only the stages before it:
-``_terrain_generators`` (``TileSpec`` and the sixteen generators: one tile from a key and a
-difficulty), ``_terrain_grid`` (``TerrainConfig``, its presets and the grid assembled from tiles),
+stages, each importing only the stages before it: ``_terrain_generators`` (``TileSpec`` and the
+sixteen generators: one tile from a key and a difficulty; a package whose ``_signature`` room
+writes the generators' shared signature and its arguments' documentation once for all of them),
+``_terrain_grid`` (``TerrainConfig``, its presets and the grid assembled from tiles),
 ``_terrain_sampling`` (heights under points and the height scan: reads a grid, never builds one)
 and ``_terrain_mujoco`` (the heightfield export; MuJoCo is imported only inside its functions).
-Private modules rather than a ``terrain/`` package, so that ``jaxloco/terrain.py`` stays the file
+Private stages rather than a ``terrain/`` package, so that ``jaxloco/terrain.py`` stays the file
 the design notes name, and the split adds no second public path to any name (optax keeps its
 code in ``_src`` behind its public modules the same way).
 

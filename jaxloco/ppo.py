@@ -24,13 +24,13 @@ What ``update`` does, in order (rsl_rl ``PPO.update`` unless stated):
    rsl_rl's ``rewards += gamma * values * time_outs`` with ``dones = terminated | time_out``.
    rsl_rl bootstraps with ``V(o_t)`` of the state the last action was taken in; pass the value of
    the true final (pre-reset) observation as ``truncation_value`` for the exact target, or
-   ``rollout.value`` to reproduce rsl_rl.
+   ``rollout.policy.value`` to reproduce rsl_rl.
 3. Advantage normalisation over the whole batch (rsl_rl's default;
    ``advantage_normalization="minibatch"`` normalises each minibatch, ``"none"`` neither).
 4. ``num_epochs`` (5) epochs, each a fresh random permutation split into ``num_minibatches`` (4)
    minibatches (rsl_rl draws one permutation for all epochs; we reshuffle every epoch). Each
    minibatch: one forward pass; the loss ``surrogate + value_coef * value_loss - entropy_coef *
-   entropy``; the KL between the behaviour policy (``rollout.action_mean / action_log_std``) and
+   entropy``; the KL between the behaviour policy (``rollout.policy``'s mean and log std) and
    the current one (batch mean, before this step); the adaptive learning rate
    (:func:`adaptive_learning_rate`), which applies to this minibatch's step, as in rsl_rl; global
    grad-norm clipping (1.0); an Adam step (eps 1e-8) scaled by the learning rate kept in the
@@ -46,13 +46,21 @@ Example::
     ...                                                 # collect a Rollout [T, B]
     state, metrics = jax.jit(ppo.update)(state, rollout, key)
 
-Stages: the paper trains with entropy coefficient 0.005 (stage 1) and fine-tunes with 0.002
-(stage 2): ``make_ppo(net, PPOConfig.for_stage(2))`` takes the same :class:`TrainState` (one
-recompilation).
+Stages: the paper trains with entropy coefficient 0.005 (stage 1, ``PPOConfig.entropy_coef``)
+and fine-tunes with 0.002 (stage 2, ``TrainConfig.stage2_entropy_coef``): the stage-2 PPO is
+``make_ppo`` of ``config.ppo`` with that ``entropy_coef`` (:func:`jaxloco.learner.make_stage_ppo`
+builds both) and takes the same :class:`TrainState` (one recompilation).
+
+The pieces ``update`` is made of are named functions below (shapes in their docstrings): the
+batch of a rollout (:class:`Batch`, :func:`_batch_from_rollout`), its minibatches, the gradient
+of :func:`ppo_loss` (in ``grad_chunks`` slices), one optimiser step and the metrics. The array
+formulas (:func:`gae`, :func:`surrogate_loss`, :func:`value_loss`, :func:`adaptive_learning_rate`,
+:func:`explained_variance`) live in ``jaxloco._ppo_math`` and are exported here.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple, get_args
 
@@ -62,12 +70,15 @@ import optax
 
 from jaxloco import _validate
 from jaxloco import normalization as norm
-from jaxloco.config import (  # the settings are data; ENTROPY_COEF_BY_STAGE keeps its path here
-    ENTROPY_COEF_BY_STAGE,  # noqa: F401
-    AdvantageNormalization,
-    PPOConfig,
-    Schedule,
+from jaxloco._ppo_math import (
+    adaptive_learning_rate,
+    explained_variance,
+    gae,
+    normalize_advantage,
+    surrogate_loss,
+    value_loss,
 )
+from jaxloco.config import AdvantageNormalization, PPOConfig, Schedule
 from jaxloco.distributions import gaussian_entropy, gaussian_kl, gaussian_log_prob, gaussian_sample
 from jaxloco.observation import Observation
 
@@ -88,8 +99,8 @@ __all__ = [
     "explained_variance",
     "rollout_from_outputs",
 ]
-
 Params = Any
+
 
 class TrainState(NamedTuple):
     """Everything ``update`` changes.
@@ -134,27 +145,22 @@ class Rollout(NamedTuple):
 
     Attributes:
       obs: observation pytree (an :class:`~jaxloco.observation.Observation`), ``[T, B, ...]``.
-      action: ``[T, B, A]``.
-      log_prob: ``[T, B]`` behaviour log density of ``action``.
-      action_mean, action_log_std: ``[T, B, A]`` behaviour policy.
-      value: ``[T, B]`` ``V(o_t)`` at collection.
+      policy: the :class:`PolicyOutput` of ``o_t``, ``[T, B, ...]``: the action ``[T, B, A]``,
+        its behaviour log density ``[T, B]``, the behaviour policy ``[T, B, A]`` and ``V(o_t)``
+        ``[T, B]`` at collection.
       reward: ``[T, B]`` reward of the step.
       termination: ``[T, B]`` bool or 0/1: the step ended the episode in a terminal state (no
         bootstrap).
       truncation: ``[T, B]`` bool or 0/1: the step ended the episode by a time limit (bootstrap
         with ``truncation_value``). A step with both counts as a termination.
       truncation_value: ``[T, B]`` value of the final (pre-reset) observation where
-        ``truncation`` is set; ignored elsewhere (``rollout.value`` reproduces rsl_rl).
+        ``truncation`` is set; ignored elsewhere (``policy.value`` reproduces rsl_rl).
       last_value: ``[B]`` ``V(o_T)``, the observation after the last step (bootstraps step
         ``T - 1`` unless it ended the episode).
     """
 
     obs: Any
-    action: jnp.ndarray
-    log_prob: jnp.ndarray
-    action_mean: jnp.ndarray
-    action_log_std: jnp.ndarray
-    value: jnp.ndarray
+    policy: PolicyOutput
     reward: jnp.ndarray
     termination: jnp.ndarray
     truncation: jnp.ndarray
@@ -211,195 +217,26 @@ class PPO(NamedTuple):
 
 
 # --------------------------------------------------------------------------------------------
-# Loss pieces (pure, any shapes).
-# --------------------------------------------------------------------------------------------
-
-
-def gae(
-    reward: jnp.ndarray,
-    value: jnp.ndarray,
-    termination: jnp.ndarray,
-    truncation: jnp.ndarray,
-    truncation_value: jnp.ndarray,
-    last_value: jnp.ndarray,
-    gamma: float = 0.99,
-    lam: float = 0.95,
-) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """Generalised advantage estimates with terminations and time-outs kept apart.
-
-    With ``term_t`` = termination, ``trunc_t`` = truncation and not termination,
-    ``done_t = term_t or trunc_t``, ``V_T = last_value``::
-
-        r'_t    = r_t + gamma * trunc_t * truncation_value_t     # time-out bootstrap (rsl_rl)
-        delta_t = r'_t + gamma * (1 - done_t) * V_{t+1} - V_t
-        A_t     = delta_t + gamma * lam * (1 - done_t) * A_{t+1}  # A_T = 0, reverse lax.scan
-        R_t     = A_t + V_t
-
-    Args:
-      reward, value, termination, truncation, truncation_value: ``[T, B]``.
-      last_value: ``[B]``.
-      gamma: discount.
-      lam: GAE lambda.
-
-    Returns:
-      ``(advantage, returns)``, both ``[T, B]`` float32.
-
-    Example (``T = 2`` steps of ``B = 1`` robot, reward 1, value 0, ``gamma`` 0.5, ``lam`` 1):
-
-      >>> r, v, no = jnp.ones((2, 1)), jnp.zeros((2, 1)), jnp.zeros((2, 1))
-      >>> gae(r, v, no, no, v, jnp.zeros(1), gamma=0.5, lam=1.0)[1][:, 0]  # R_0 = 1 + 0.5 R_1
-      Array([1.5, 1. ], dtype=float32)
-      >>> timeout = jnp.array([[1.0], [0.0]])      # a time-out at t = 0, V(o_1) = 2 bootstraps:
-      >>> gae(r, v, no, timeout, 2 * r, jnp.zeros(1), gamma=0.5, lam=1.0)[1][:, 0]  # 1 + 0.5 * 2
-      Array([2., 1.], dtype=float32)
-    """
-    reward = _validate.trailing("gae", "reward", reward, (None, None))
-    shape = reward.shape
-    for name, x in (("value", value), ("termination", termination), ("truncation", truncation),
-                    ("truncation_value", truncation_value)):
-        if jnp.shape(x) != shape:
-            raise ValueError(f"gae: argument '{name}' has shape {jnp.shape(x)}; expected {shape}")
-    if jnp.shape(last_value) != shape[1:]:
-        raise ValueError(
-            f"gae: argument 'last_value' has shape {jnp.shape(last_value)}; expected {shape[1:]}"
-        )
-    f32 = jnp.float32
-    term = jnp.asarray(termination).astype(f32)
-    trunc = jnp.asarray(truncation).astype(f32) * (1.0 - term)
-    not_done = (1.0 - term) * (1.0 - trunc)
-    value = jnp.asarray(value, f32)
-    reward = reward.astype(f32) + gamma * trunc * jnp.asarray(truncation_value, f32)
-    next_value = jnp.concatenate([value[1:], jnp.asarray(last_value, f32)[None]], axis=0)
-    delta = reward + gamma * not_done * next_value - value
-
-    def step(acc, x):
-        delta_t, not_done_t = x
-        acc = delta_t + gamma * lam * not_done_t * acc
-        return acc, acc
-
-    _, advantage = jax.lax.scan(step, jnp.zeros(shape[1:], f32), (delta, not_done), reverse=True)
-    return advantage, advantage + value
-
-
-def surrogate_loss(
-    log_prob: jnp.ndarray, old_log_prob: jnp.ndarray, advantage: jnp.ndarray, clip: float = 0.2
-) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """PPO's clipped surrogate, as a loss to minimise.
-
-    ``mean(max(-A * ratio, -A * clip(ratio, 1 - clip, 1 + clip)))``, ``ratio = exp(log_prob -
-    old_log_prob)``. At ratio 1 it is ``-mean(A)``.
-
-    Args:
-      log_prob, old_log_prob, advantage: same shape ``(...)``.
-      clip: clip range epsilon.
-
-    Returns:
-      ``(loss, clip_fraction)``: scalar loss and the fraction with ``|ratio - 1| > clip``.
-    """
-    ratio = jnp.exp(log_prob - old_log_prob)
-    unclipped = -advantage * ratio
-    clipped = -advantage * jnp.clip(ratio, 1.0 - clip, 1.0 + clip)
-    clip_fraction = jnp.mean((jnp.abs(ratio - 1.0) > clip).astype(jnp.float32))
-    return jnp.mean(jnp.maximum(unclipped, clipped)), clip_fraction
-
-
-def value_loss(
-    value: jnp.ndarray,
-    old_value: jnp.ndarray,
-    returns: jnp.ndarray,
-    clip: float = 0.2,
-    clipped: bool = True,
-) -> jnp.ndarray:
-    """rsl_rl's value loss: ``mean(max((V - R)^2, (V_old + clip(V - V_old, +-clip) - R)^2))``.
-
-    Args:
-      value: ``(...)`` current value.
-      old_value: ``(...)`` value at collection.
-      returns: ``(...)`` GAE return targets.
-      clip: clip range of the value change.
-      clipped: if False, ``mean((V - R)^2)``.
-
-    Returns:
-      Scalar loss (no 1/2 factor, as rsl_rl).
-    """
-    err = jnp.square(value - returns)
-    if not clipped:
-        return jnp.mean(err)
-    v_clipped = old_value + jnp.clip(value - old_value, -clip, clip)
-    return jnp.mean(jnp.maximum(err, jnp.square(v_clipped - returns)))
-
-
-def adaptive_learning_rate(
-    learning_rate: jnp.ndarray,
-    kl: jnp.ndarray,
-    desired_kl: float = 0.01,
-    factor: float = 1.5,
-    lr_min: float = 1e-5,
-    lr_max: float = 1e-2,
-) -> jnp.ndarray:
-    """rsl_rl's KL rule for one minibatch.
-
-    If ``kl > 2 desired``: ``lr = max(lr_min, lr / factor)``; elif ``0 < kl < desired / 2``:
-    ``lr = min(lr_max, lr * factor)``; else unchanged.
-
-    Args:
-      learning_rate: ``()`` current learning rate.
-      kl: ``()`` mean KL(old || new) of the minibatch.
-      desired_kl, factor, lr_min, lr_max: the rule's constants.
-
-    Returns:
-      ``()`` the new learning rate.
-    """
-    down = jnp.maximum(lr_min, learning_rate / factor)
-    up = jnp.minimum(lr_max, learning_rate * factor)
-    return jnp.where(
-        kl > 2.0 * desired_kl,
-        down,
-        jnp.where((kl > 0.0) & (kl < 0.5 * desired_kl), up, learning_rate),
-    )
-
-
-def explained_variance(prediction: jnp.ndarray, target: jnp.ndarray) -> jnp.ndarray:
-    """``1 - Var(target - prediction) / Var(target)``; 0 where ``Var(target)`` is 0.
-
-    The variances are taken over all elements (e.g. the rollout's ``(T, B)``).
-
-    Args:
-      prediction: value predictions, any shape.
-      target: the regression targets (returns), shaped like ``prediction``.
-
-    Returns:
-      A scalar: 1 for a perfect fit, 0 for predicting the mean, negative for worse.
-    """
-    var_t = jnp.var(target)
-    safe = jnp.where(var_t > 0, var_t, 1.0)
-    return jnp.where(var_t > 0, 1.0 - jnp.var(target - prediction) / safe, 0.0)
-
-
-# --------------------------------------------------------------------------------------------
-# The update.
+# The loss of one batch (the formulas: jaxloco._ppo_math).
 # --------------------------------------------------------------------------------------------
 
 
 class Batch(NamedTuple):
-    """The samples one loss evaluation reads: a rollout's ``[T, B]`` flattened to ``[N]``
-    (``N`` = the minibatch), with the GAE targets. Every field ``[N, ...]``.
+    """The samples one loss evaluation reads: a rollout's observations and behaviour policy with
+    their GAE targets. Every field has the same leading axes ``(*N)``: ``[T, B]`` as
+    :func:`_batch_from_rollout` builds it, ``[N]`` for a minibatch (``N`` samples).
 
     Attributes:
-      obs: the observations, normalised as the network reads them.
-      action, action_mean, action_log_std: ``[N, A]`` the action taken and the behaviour policy.
-      log_prob: ``[N]`` the behaviour log density of ``action``.
-      value: ``[N]`` ``V(o)`` at collection (the value clip's centre).
-      advantage: ``[N]`` GAE advantages (normalised as ``advantage_normalization`` says).
-      returns: ``[N]`` GAE return targets.
+      obs: the observations, normalised as the network reads them, ``(*N, ...)``.
+      policy: the :class:`PolicyOutput` at collection: ``action``, ``action_mean``,
+        ``action_log_std`` ``(*N, A)``, ``log_prob`` ``(*N)`` and ``value`` ``(*N)`` (the value
+        clip's centre).
+      advantage: ``(*N)`` GAE advantages (normalised as ``advantage_normalization`` says).
+      returns: ``(*N)`` GAE return targets.
     """
 
     obs: Any
-    action: jnp.ndarray
-    log_prob: jnp.ndarray
-    action_mean: jnp.ndarray
-    action_log_std: jnp.ndarray
-    value: jnp.ndarray
+    policy: PolicyOutput
     advantage: jnp.ndarray
     returns: jnp.ndarray
 
@@ -428,7 +265,7 @@ def ppo_loss(apply: Callable, params: Params, batch: Batch,
     entropy_coef * entropy``.
 
     Args:
-      apply: ``apply(params, obs) -> (action_mean [N, A], log_std [N, A], value [N])``, e.g.
+      apply: ``apply(params, obs) -> (action_mean (*N, A), log_std (*N, A), value (*N))``, e.g.
         ``make_actor_critic(...).apply``.
       params: the network's parameters (what the gradient is taken with respect to).
       batch: the samples (:class:`Batch`).
@@ -444,25 +281,30 @@ def ppo_loss(apply: Callable, params: Params, batch: Batch,
     1.419``::
 
       >>> apply = lambda p, obs: (jnp.zeros((1, 1)), jnp.zeros((1, 1)), jnp.zeros(1))
-      >>> one, zero = jnp.ones(1), jnp.zeros(1)
-      >>> b = Batch(None, jnp.zeros((1, 1)), gaussian_log_prob(jnp.zeros((1, 1)),
-      ...           jnp.zeros((1, 1)), jnp.zeros((1, 1))), jnp.zeros((1, 1)), jnp.zeros((1, 1)),
-      ...           zero, one, zero)
+      >>> a, one, zero = jnp.zeros((1, 1)), jnp.ones(1), jnp.zeros(1)
+      >>> behaviour = PolicyOutput(a, gaussian_log_prob(a, a, a), a, a, zero)
+      >>> b = Batch(None, behaviour, advantage=one, returns=zero)
       >>> loss, aux = ppo_loss(apply, None, b)
       >>> round(float(loss), 4), float(aux.policy_loss), float(aux.value_loss)
       (-1.0071, -1.0, 0.0)
     """
     cfg = PPOConfig() if config is None else config
+    old = batch.policy
     mean, log_std, value = apply(params, batch.obs)
-    log_prob = gaussian_log_prob(mean, log_std, batch.action)
-    pg_loss, clip_fraction = surrogate_loss(log_prob, batch.log_prob, batch.advantage,
+    log_prob = gaussian_log_prob(mean, log_std, old.action)
+    pg_loss, clip_fraction = surrogate_loss(log_prob, old.log_prob, batch.advantage,
                                             cfg.clip_param)
-    v_loss = value_loss(value, batch.value, batch.returns, cfg.clip_param, cfg.clip_value_loss)
+    v_loss = value_loss(value, old.value, batch.returns, cfg.clip_param, cfg.clip_value_loss)
     entropy = jnp.mean(gaussian_entropy(log_std))
     loss = pg_loss + cfg.value_coef * v_loss - cfg.entropy_coef * entropy
-    kl = jnp.mean(gaussian_kl(batch.action_mean, batch.action_log_std,
+    kl = jnp.mean(gaussian_kl(old.action_mean, old.action_log_std,
                               jax.lax.stop_gradient(mean), jax.lax.stop_gradient(log_std)))
     return loss, LossAux(pg_loss, v_loss, entropy, kl, clip_fraction)
+
+
+# --------------------------------------------------------------------------------------------
+# The update, piece by piece.
+# --------------------------------------------------------------------------------------------
 
 
 def _check_config(cfg: PPOConfig) -> None:
@@ -483,20 +325,27 @@ def _check_config(cfg: PPOConfig) -> None:
 
 
 def _check_rollout(rollout: Rollout) -> tuple[int, int]:
+    """``(T, B)`` of ``rollout``, after checking every field's shape against them."""
     fn = "PPO.update"
     if not isinstance(rollout, Rollout):
         raise TypeError(f"{fn}: argument 'rollout' must be a Rollout; got {type(rollout).__name__}")
+    if not isinstance(rollout.policy, PolicyOutput):
+        raise TypeError(f"{fn}: argument 'rollout.policy' must be a PolicyOutput; got "
+                        f"{type(rollout.policy).__name__}")
     tb = jnp.shape(rollout.reward)
     if len(tb) != 2:
         raise ValueError(f"{fn}: argument 'rollout.reward' has shape {tb}; expected (T, B)")
-    for name in ("log_prob", "value", "termination", "truncation", "truncation_value"):
-        got = jnp.shape(getattr(rollout, name))
-        if got != tb:
-            raise ValueError(f"{fn}: argument 'rollout.{name}' has shape {got}; expected {tb}")
+    for name, x in (("policy.log_prob", rollout.policy.log_prob),
+                    ("policy.value", rollout.policy.value), ("termination", rollout.termination),
+                    ("truncation", rollout.truncation),
+                    ("truncation_value", rollout.truncation_value)):
+        if jnp.shape(x) != tb:
+            raise ValueError(f"{fn}: argument 'rollout.{name}' has shape {jnp.shape(x)}; "
+                             f"expected {tb}")
     for name in ("action", "action_mean", "action_log_std"):
-        got = jnp.shape(getattr(rollout, name))
+        got = jnp.shape(getattr(rollout.policy, name))
         if got[:2] != tb or len(got) != 3:
-            raise ValueError(f"{fn}: argument 'rollout.{name}' has shape {got}; expected "
+            raise ValueError(f"{fn}: argument 'rollout.policy.{name}' has shape {got}; expected "
                              f"{(*tb, 'A')}")
     if jnp.shape(rollout.last_value) != tb[1:]:
         raise ValueError(f"{fn}: argument 'rollout.last_value' has shape "
@@ -508,8 +357,172 @@ def _check_rollout(rollout: Rollout) -> tuple[int, int]:
     return tb
 
 
-def _normalize_adv(a: jnp.ndarray) -> jnp.ndarray:
-    return (a - jnp.mean(a)) / (jnp.std(a) + 1e-8)
+def _optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
+    """``clip_by_global_norm -> scale_by_adam``; the step scales it by ``-learning_rate``."""
+    return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm),
+                       optax.scale_by_adam(eps=cfg.adam_eps))
+
+
+def _fields(cfg: PPOConfig, obs) -> tuple:
+    """The ``cfg.normalized_fields`` of the observation NamedTuple ``obs``, each ``(..., D)``."""
+    for f in cfg.normalized_fields:
+        if not hasattr(obs, f):
+            raise ValueError(
+                f"PPO: argument 'obs' ({type(obs).__name__}) has no field {f!r} named in "
+                "config.normalized_fields"
+            )
+    return tuple(getattr(obs, f) for f in cfg.normalized_fields)
+
+
+def _normalize(cfg: PPOConfig, state: TrainState, obs):
+    """``obs`` (any batch axes) with its normalised fields as ``state.normalizer`` maps them."""
+    if not cfg.normalize_observations:
+        return obs
+    values = norm.normalize(state.normalizer, _fields(cfg, obs), clip=cfg.obs_clip)
+    return obs._replace(**dict(zip(cfg.normalized_fields, values, strict=True)))
+
+
+def _init(network: Any, cfg: PPOConfig, key: jax.Array, obs_example) -> TrainState:
+    """The first :class:`TrainState`: fresh parameters, Adam moments and statistics."""
+    params = network.init(key, obs_example)
+    return TrainState(
+        params=params,
+        opt_state=_optimizer(cfg).init(params),
+        normalizer=norm.init(_fields(cfg, obs_example)),
+        learning_rate=jnp.asarray(cfg.learning_rate, jnp.float32),
+        step=jnp.zeros((), jnp.int32),
+    )
+
+
+def _act(network: Any, cfg: PPOConfig, state: TrainState, obs, key: jax.Array) -> PolicyOutput:
+    """Sample the behaviour policy on a raw observation ``(...)``: a :class:`PolicyOutput`."""
+    mean, log_std, value = network.apply(state.params, _normalize(cfg, state, obs))
+    action = gaussian_sample(key, mean, log_std)
+    return PolicyOutput(action, gaussian_log_prob(mean, log_std, action), mean, log_std, value)
+
+
+def _value(network: Any, cfg: PPOConfig, state: TrainState, obs) -> jnp.ndarray:
+    """``(...)`` the critic's value of a raw observation."""
+    return network.apply(state.params, _normalize(cfg, state, obs))[2]
+
+
+def _mode(network: Any, cfg: PPOConfig, state: TrainState, obs) -> jnp.ndarray:
+    """``(..., A)`` the deterministic (mean) action of a raw observation."""
+    return network.apply(state.params, _normalize(cfg, state, obs))[0]
+
+
+def _batch_from_rollout(cfg: PPOConfig, rollout: Rollout, obs) -> Batch:
+    """The ``[T, B]`` :class:`Batch` of ``rollout``: GAE targets, advantages normalised over the
+    whole batch when ``advantage_normalization == "batch"``; ``obs`` is ``rollout.obs`` as the
+    network reads it (normalised)."""
+    p = rollout.policy
+    advantage, returns = gae(rollout.reward, p.value, rollout.termination, rollout.truncation,
+                             rollout.truncation_value, rollout.last_value, cfg.gamma,
+                             cfg.gae_lambda)
+    if cfg.advantage_normalization == "batch":
+        advantage = normalize_advantage(advantage)
+    return Batch(obs, p, advantage, returns)
+
+
+def _minibatches(batch: Batch, key: jax.Array, num_minibatches: int) -> Batch:
+    """``[N]`` samples -> ``[M, N / M]``: one random permutation, cut into ``M`` minibatches."""
+    n = batch.advantage.shape[0]
+    perm = jax.random.permutation(key, n)
+    m = num_minibatches
+    return jax.tree.map(lambda x: x[perm].reshape(m, n // m, *x.shape[1:]), batch)
+
+
+_loss_value_and_grad = jax.value_and_grad(ppo_loss, argnums=1, has_aux=True)
+"""``_loss_value_and_grad(apply, params, batch, config) -> ((loss, LossAux), grads)``."""
+
+
+def _loss_and_grad(apply: Callable, cfg: PPOConfig, params: Params, mb: Batch):
+    """``((loss, LossAux), grads)`` of :func:`ppo_loss` on the minibatch ``mb`` ``[N]``: in one
+    piece, or averaged over ``cfg.grad_chunks`` equal slices computed one after another."""
+    grad = functools.partial(_loss_value_and_grad, apply, config=cfg)
+    k = cfg.grad_chunks
+    if k == 1:
+        return grad(params, mb)
+    chunks = jax.tree.map(lambda x: x.reshape(k, x.shape[0] // k, *x.shape[1:]), mb)
+
+    def add(acc, chunk):
+        return jax.tree.map(jnp.add, acc, grad(params, chunk)), None
+
+    shapes = jax.eval_shape(grad, params, jax.tree.map(lambda x: x[0], chunks))
+    zero = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+    total, _ = jax.lax.scan(add, zero, chunks)
+    return jax.tree.map(lambda x: x / k, total)
+
+
+def _minibatch_step(apply: Callable, cfg: PPOConfig, carry: tuple, mb: Batch):
+    """One optimiser step on the minibatch ``mb`` ``[N]``.
+
+    ``carry = (params, opt_state, learning_rate ())``; returns ``(carry, (loss (), LossAux,
+    grad_norm ()))``: the learning rate adapted to this minibatch's KL (it scales this step),
+    the gradient clipped to ``max_grad_norm``, an Adam step.
+    """
+    params, opt_state, lr = carry
+    if cfg.advantage_normalization == "minibatch":  # over the whole minibatch, not a slice
+        mb = mb._replace(advantage=normalize_advantage(mb.advantage))
+    (loss, aux), grads = _loss_and_grad(apply, cfg, params, mb)
+    if cfg.schedule == "adaptive":
+        lr = adaptive_learning_rate(lr, aux.kl, cfg.desired_kl, cfg.lr_factor, cfg.lr_min,
+                                    cfg.lr_max)
+    grad_norm = optax.tree_utils.tree_norm(grads)
+    updates, opt_state = _optimizer(cfg).update(grads, opt_state, params)
+    params = jax.tree.map(lambda p, u: p - lr * u, params, updates)
+    return (params, opt_state, lr), (loss, aux, grad_norm)
+
+
+def _epoch(apply: Callable, cfg: PPOConfig, batch: Batch, carry: tuple, key: jax.Array):
+    """One pass over ``batch`` ``[N]``: ``num_minibatches`` steps of :func:`_minibatch_step`;
+    the outputs are stacked ``[M]``."""
+    step = functools.partial(_minibatch_step, apply, cfg)
+    return jax.lax.scan(step, carry, _minibatches(batch, key, cfg.num_minibatches))
+
+
+def _metrics(loss, aux: LossAux, grad_norm, learning_rate, value, returns) -> PPOMetrics:
+    """:class:`PPOMetrics` from the ``[E, M]`` stacked step outputs and the ``[T, B]`` values
+    at collection and return targets."""
+    return PPOMetrics(
+        total_loss=jnp.mean(loss),
+        policy_loss=jnp.mean(aux.policy_loss),
+        value_loss=jnp.mean(aux.value_loss),
+        entropy=jnp.mean(aux.entropy),
+        kl=jnp.mean(aux.kl),
+        clip_fraction=jnp.mean(aux.clip_fraction),
+        learning_rate=learning_rate,
+        grad_norm=jnp.mean(grad_norm),
+        explained_variance=explained_variance(value, returns),
+        mean_return=jnp.mean(returns),
+    )
+
+
+def _update(network: Any, cfg: PPOConfig, state: TrainState, rollout: Rollout,
+            key: jax.Array) -> tuple[TrainState, PPOMetrics]:
+    """``PPO.update``: the rollout ``[T, B]`` -> its batch ``[T x B]`` -> ``num_epochs`` epochs
+    of minibatch steps -> the next :class:`TrainState` (statistics updated last) and metrics."""
+    t, b = _check_rollout(rollout)
+    n = t * b
+    m = cfg.num_minibatches
+    if n % (m * cfg.grad_chunks):
+        raise ValueError(
+            f"PPO.update: argument 'rollout' holds T x B = {t} x {b} = {n} samples, not "
+            f"divisible by config.num_minibatches x config.grad_chunks = {m} x "
+            f"{cfg.grad_chunks}"
+        )
+    batch = _batch_from_rollout(cfg, rollout, _normalize(cfg, state, rollout.obs))
+    flat = jax.tree.map(lambda x: x.reshape(n, *x.shape[2:]), batch)
+    epoch = functools.partial(_epoch, network.apply, cfg, flat)
+    carry = (state.params, state.opt_state, state.learning_rate)
+    (params, opt_state, lr), (loss, aux, grad_norm) = jax.lax.scan(
+        epoch, carry, jax.random.split(key, cfg.num_epochs)
+    )
+    normalizer = state.normalizer
+    if cfg.normalize_observations:
+        normalizer = norm.update(normalizer, _fields(cfg, rollout.obs))
+    new_state = TrainState(params, opt_state, normalizer, lr, state.step + 1)
+    return new_state, _metrics(loss, aux, grad_norm, lr, rollout.policy.value, batch.returns)
 
 
 def make_ppo(network: Any, config: PPOConfig | None = None) -> PPO:
@@ -530,127 +543,9 @@ def make_ppo(network: Any, config: PPOConfig | None = None) -> PPO:
     """
     cfg = PPOConfig() if config is None else config
     _check_config(cfg)
-    tx = optax.chain(
-        optax.clip_by_global_norm(cfg.max_grad_norm),
-        optax.scale_by_adam(eps=cfg.adam_eps),
-    )
-
-    def fields(obs) -> tuple:
-        for f in cfg.normalized_fields:
-            if not hasattr(obs, f):
-                raise ValueError(
-                    f"PPO: argument 'obs' ({type(obs).__name__}) has no field {f!r} named in "
-                    "config.normalized_fields"
-                )
-        return tuple(getattr(obs, f) for f in cfg.normalized_fields)
-
-    def normalize(state: TrainState, obs):
-        if not cfg.normalize_observations:
-            return obs
-        values = norm.normalize(state.normalizer, fields(obs), clip=cfg.obs_clip)
-        return obs._replace(**dict(zip(cfg.normalized_fields, values, strict=True)))
-
-    def init(key: jax.Array, obs_example) -> TrainState:
-        params = network.init(key, obs_example)
-        return TrainState(
-            params=params,
-            opt_state=tx.init(params),
-            normalizer=norm.init(fields(obs_example)),
-            learning_rate=jnp.asarray(cfg.learning_rate, jnp.float32),
-            step=jnp.zeros((), jnp.int32),
-        )
-
-    def act(state: TrainState, obs, key: jax.Array) -> PolicyOutput:
-        mean, log_std, value = network.apply(state.params, normalize(state, obs))
-        action = gaussian_sample(key, mean, log_std)
-        return PolicyOutput(action, gaussian_log_prob(mean, log_std, action), mean, log_std, value)
-
-    def value_fn(state: TrainState, obs) -> jnp.ndarray:
-        return network.apply(state.params, normalize(state, obs))[2]
-
-    def mode(state: TrainState, obs) -> jnp.ndarray:
-        return network.apply(state.params, normalize(state, obs))[0]
-
-    grad_fn = jax.value_and_grad(lambda params, mb: ppo_loss(network.apply, params, mb, cfg),
-                                 has_aux=True)
-
-    def chunked_grad(params, mb: Batch):
-        """``grad_fn`` over ``cfg.grad_chunks`` equal slices of ``mb``, averaged."""
-        k = cfg.grad_chunks
-        if k == 1:
-            return grad_fn(params, mb)
-        chunks = jax.tree.map(lambda x: x.reshape(k, x.shape[0] // k, *x.shape[1:]), mb)
-
-        def add(acc, chunk):
-            out = grad_fn(params, chunk)
-            return jax.tree.map(jnp.add, acc, out), None
-
-        shapes = jax.eval_shape(grad_fn, params, jax.tree.map(lambda x: x[0], chunks))
-        zero = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
-        total, _ = jax.lax.scan(add, zero, chunks)
-        return jax.tree.map(lambda x: x / k, total)
-
-    def minibatch_step(carry, mb: Batch):
-        params, opt_state, lr = carry
-        if cfg.advantage_normalization == "minibatch":  # over the whole minibatch, not a slice
-            mb = mb._replace(advantage=_normalize_adv(mb.advantage))
-        (loss, aux), grads = chunked_grad(params, mb)
-        if cfg.schedule == "adaptive":
-            lr = adaptive_learning_rate(lr, aux.kl, cfg.desired_kl, cfg.lr_factor, cfg.lr_min,
-                                        cfg.lr_max)
-        grad_norm = optax.tree_utils.tree_norm(grads)
-        updates, opt_state = tx.update(grads, opt_state, params)
-        params = jax.tree.map(lambda p, u: p - lr * u, params, updates)
-        return (params, opt_state, lr), (loss, aux, grad_norm)
-
-    def update(state: TrainState, rollout: Rollout, key: jax.Array):
-        t, b = _check_rollout(rollout)
-        n = t * b
-        m = cfg.num_minibatches
-        if n % (m * cfg.grad_chunks):
-            raise ValueError(
-                f"PPO.update: argument 'rollout' holds T x B = {t} x {b} = {n} samples, not "
-                f"divisible by config.num_minibatches x config.grad_chunks = {m} x "
-                f"{cfg.grad_chunks}"
-            )
-        obs = normalize(state, rollout.obs)
-        advantage, returns = gae(rollout.reward, rollout.value, rollout.termination,
-                                 rollout.truncation, rollout.truncation_value, rollout.last_value,
-                                 cfg.gamma, cfg.gae_lambda)
-        if cfg.advantage_normalization == "batch":
-            advantage = _normalize_adv(advantage)
-        batch = Batch(obs, rollout.action, rollout.log_prob, rollout.action_mean,
-                       rollout.action_log_std, rollout.value, advantage, returns)
-        batch = jax.tree.map(lambda x: x.reshape(n, *x.shape[2:]), batch)
-
-        def epoch(carry, key):
-            perm = jax.random.permutation(key, n)
-            mbs = jax.tree.map(lambda x: x[perm].reshape(m, n // m, *x.shape[1:]), batch)
-            return jax.lax.scan(minibatch_step, carry, mbs)
-
-        carry = (state.params, state.opt_state, state.learning_rate)
-        (params, opt_state, lr), (loss, aux, grad_norm) = jax.lax.scan(
-            epoch, carry, jax.random.split(key, cfg.num_epochs)
-        )
-        normalizer = state.normalizer
-        if cfg.normalize_observations:
-            normalizer = norm.update(normalizer, fields(rollout.obs))
-        new_state = TrainState(params, opt_state, normalizer, lr, state.step + 1)
-        metrics = PPOMetrics(
-            total_loss=jnp.mean(loss),
-            policy_loss=jnp.mean(aux.policy_loss),
-            value_loss=jnp.mean(aux.value_loss),
-            entropy=jnp.mean(aux.entropy),
-            kl=jnp.mean(aux.kl),
-            clip_fraction=jnp.mean(aux.clip_fraction),
-            learning_rate=lr,
-            grad_norm=jnp.mean(grad_norm),
-            explained_variance=explained_variance(rollout.value, returns),
-            mean_return=jnp.mean(returns),
-        )
-        return new_state, metrics
-
-    return PPO(cfg, init, act, value_fn, mode, normalize, update)
+    bound = lambda f: functools.partial(f, network, cfg)  # noqa: E731
+    return PPO(cfg, bound(_init), bound(_act), bound(_value), bound(_mode),
+               functools.partial(_normalize, cfg), bound(_update))
 
 
 def rollout_from_outputs(
@@ -671,7 +566,6 @@ def rollout_from_outputs(
       last_value: ``[B]``.
 
     Returns:
-      The :class:`Rollout`.
+      The :class:`Rollout` (``Rollout(obs, out, ...)``).
     """
-    return Rollout(obs, out.action, out.log_prob, out.action_mean, out.action_log_std, out.value,
-                   reward, termination, truncation, truncation_value, last_value)
+    return Rollout(obs, out, reward, termination, truncation, truncation_value, last_value)

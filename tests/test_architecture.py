@@ -26,7 +26,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
                    "_terrain_generators", "_terrain_grid", "_terrain_sampling",
                    "_terrain_mujoco"),
     "configs": ("config",),
-    "learning": ("networks", "ppo", "learner"),
+    "learning": ("networks", "ppo", "_ppo_math", "learner"),
     "environment": ("robots", "robot", "env"),
     "interop": ("interop",),
     "running": ("cli", "rundir", "checkpoint", "training"),

@@ -1,5 +1,6 @@
 """Laws of ``jaxloco.ppo`` and ``jaxloco.normalization``, and PPO solving a small task."""
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -10,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from jaxloco import networks, normalization, ppo
+from jaxloco import config, learner, networks, normalization, ppo
 from jaxloco.observation import Observation
 
 # --------------------------------------------------------------------------------------------
@@ -179,12 +180,19 @@ def test_learning_rate_rule_steps_exactly_as_rsl_rl(lr, kl, want):
     np.testing.assert_allclose(got, want, rtol=1e-6)
 
 
-def test_stage_presets():
+def test_one_route_to_the_stage_two_entropy_coefficient():
+    # law: stage 2 is config.ppo with entropy_coef = TrainConfig.stage2_entropy_coef (the field
+    # the command line sets), everything else equal; no second table or constructor says it.
+    cfg = config.TrainConfig(stage2_entropy_coef=0.001, ppo=ppo.PPOConfig(gamma=0.9))
     assert ppo.PPOConfig().entropy_coef == 0.005
-    assert ppo.PPOConfig.for_stage(2).entropy_coef == 0.002
-    assert ppo.PPOConfig.for_stage(2, gamma=0.9).gamma == 0.9
-    with pytest.raises(ValueError, match="'stage'"):
-        ppo.PPOConfig.for_stage(3)
+    assert config.TrainConfig().stage2_entropy_coef == 0.002
+    assert learner.make_stage_ppo(cfg, 1).config == cfg.ppo
+    assert learner.make_stage_ppo(cfg, 2).config == dataclasses.replace(cfg.ppo, entropy_coef=0.001)
+    assert not hasattr(ppo.PPOConfig, "for_stage")
+    assert not hasattr(config, "ENTROPY_COEF_BY_STAGE")
+    assert not hasattr(ppo, "ENTROPY_COEF_BY_STAGE")
+    with pytest.raises(ValueError, match="'stage' must be 1 or 2; got 3"):
+        learner.make_stage_ppo(cfg, 3)
 
 
 # --------------------------------------------------------------------------------------------
@@ -312,6 +320,42 @@ def test_first_minibatch_sees_ratio_one_and_zero_kl():
     np.testing.assert_allclose(m.learning_rate, lr, rtol=1e-6)
 
 
+
+def test_the_update_minimises_ppo_loss_of_the_rollouts_batch():
+    # law: the update's loss is ppo.ppo_loss itself, on the Batch of the rollout: the normalised
+    # observations, the behaviour policy as collected and the GAE targets (advantages normalised
+    # over the batch). With one epoch of one minibatch the update's only loss is at the
+    # behaviour parameters; its samples are permuted, which a mean does not see beyond round-off.
+    algo = _tiny(num_epochs=1, num_minibatches=1)
+    state = algo.init(jax.random.key(0), _obs(np.zeros((4, 6), np.float32)))
+    state, _ = jax.jit(algo.update)(state, _random_rollout(algo, state, seed=3), jax.random.key(0))
+    rollout = _random_rollout(algo, state, seed=5)
+    _, m = jax.jit(algo.update)(state, rollout, jax.random.key(1))
+    r = rollout
+    adv, ret = ppo.gae(r.reward, r.policy.value, r.termination, r.truncation, r.truncation_value,
+                       r.last_value, algo.config.gamma, algo.config.gae_lambda)
+    adv = (adv - jnp.mean(adv)) / (jnp.std(adv) + 1e-8)
+    batch = ppo.Batch(algo.normalize(state, r.obs), r.policy, adv, ret)
+    net = networks.make_actor_critic(networks.NetworkConfig(
+        encoder="proprio", action_dim=2, policy_hidden=(32, 32), critic_hidden=(32, 32)))
+    loss, aux = ppo.ppo_loss(net.apply, state.params, batch, algo.config)
+    np.testing.assert_allclose([m.total_loss, m.policy_loss, m.value_loss, m.entropy],
+                               [loss, aux.policy_loss, aux.value_loss, aux.entropy],
+                               rtol=1e-5, atol=1e-6)
+    assert abs(float(loss)) > 1e-3  # a real loss, not two zeros
+
+
+def test_update_names_the_rollout_field_of_a_wrong_shape():
+    algo = _tiny()
+    state = algo.init(jax.random.key(0), _obs(np.zeros((4, 6), np.float32)))
+    rollout = _random_rollout(algo, state)
+    bad = rollout._replace(policy=rollout.policy._replace(value=rollout.policy.value[:, :2]))
+    with pytest.raises(ValueError, match=r"'rollout.policy.value' has shape \(8, 2\); "
+                                         r"expected \(8, 4\)"):
+        algo.update(state, bad, jax.random.key(0))
+    with pytest.raises(TypeError, match="'rollout.policy' must be a PolicyOutput; got tuple"):
+        algo.update(state, rollout._replace(policy=tuple(rollout.policy)), jax.random.key(0))
+
 class _ShiftNet(NamedTuple):
     """A network-agnostic stand-in: mean = w (2 parameters), log std 0, value 0."""
 
@@ -334,7 +378,8 @@ def test_update_steps_the_learning_rate_once_per_minibatch(offset, factor):
                                                    learning_rate=1e-4))
     state = algo.init(jax.random.key(0), _obs(np.zeros((4, 6), np.float32)))
     rollout = _random_rollout(algo, state)
-    rollout = rollout._replace(action_mean=rollout.action_mean + offset)
+    behaviour = rollout.policy._replace(action_mean=rollout.policy.action_mean + offset)
+    rollout = rollout._replace(policy=behaviour)
     new, m = jax.jit(algo.update)(state, rollout, jax.random.key(1))
     np.testing.assert_allclose(new.learning_rate, 1e-4 * factor**4, rtol=1e-5)
     np.testing.assert_allclose(m.kl, offset**2, rtol=0.05)
@@ -488,21 +533,23 @@ def test_ppo_loss_is_the_surrogate_plus_the_value_loss_minus_the_entropy_bonus()
     f = lambda *shape: jnp.asarray(rng.normal(size=shape), jnp.float32)
     mean, log_std, value = f(n, a), 0.1 * f(n, a), f(n)
     apply = lambda params, obs: (mean * params, log_std, value * params)
-    batch = ppo.Batch(None, f(n, a), f(n), f(n, a), 0.1 * f(n, a), f(n), f(n), f(n))
+    behaviour = ppo.PolicyOutput(f(n, a), f(n), f(n, a), 0.1 * f(n, a), f(n))
+    batch = ppo.Batch(None, behaviour, f(n), f(n))
+    old = batch.policy
     cfg = ppo.PPOConfig(entropy_coef=0.01, value_coef=0.5)
     loss, aux = ppo.ppo_loss(apply, 1.0, batch, cfg)
-    logp = networks.gaussian_log_prob(mean, log_std, batch.action)
-    pg, clip = ppo.surrogate_loss(logp, batch.log_prob, batch.advantage, cfg.clip_param)
-    vl = ppo.value_loss(value, batch.value, batch.returns, cfg.clip_param)
+    logp = networks.gaussian_log_prob(mean, log_std, old.action)
+    pg, clip = ppo.surrogate_loss(logp, old.log_prob, batch.advantage, cfg.clip_param)
+    vl = ppo.value_loss(value, old.value, batch.returns, cfg.clip_param)
     ent = jnp.mean(networks.gaussian_entropy(log_std))
     np.testing.assert_allclose(loss, pg + 0.5 * vl - 0.01 * ent, rtol=1e-6)
     np.testing.assert_allclose([aux.policy_loss, aux.value_loss, aux.entropy, aux.clip_fraction],
                                [pg, vl, ent, clip], rtol=1e-6)
-    kl = networks.gaussian_kl(batch.action_mean, batch.action_log_std, mean, log_std)
+    kl = networks.gaussian_kl(old.action_mean, old.action_log_std, mean, log_std)
     np.testing.assert_allclose(aux.kl, jnp.mean(kl), rtol=1e-6)
     # the gradient flows through the surrogate and value terms only (the KL is a measurement)
     g = jax.grad(lambda p: ppo.ppo_loss(apply, p, batch, cfg)[0])(1.0)
     g_ref = jax.grad(lambda p: ppo.surrogate_loss(networks.gaussian_log_prob(
-        mean * p, log_std, batch.action), batch.log_prob, batch.advantage)[0]
-        + 0.5 * ppo.value_loss(value * p, batch.value, batch.returns))(1.0)
+        mean * p, log_std, old.action), old.log_prob, batch.advantage)[0]
+        + 0.5 * ppo.value_loss(value * p, old.value, batch.returns))(1.0)
     np.testing.assert_allclose(g, g_ref, rtol=1e-5)

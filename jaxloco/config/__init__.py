@@ -38,7 +38,6 @@ from jaxloco.config._env import (
 )
 from jaxloco.config._learning import (
     ENCODERS,
-    ENTROPY_COEF_BY_STAGE,
     Activation,
     AdvantageNormalization,
     AttentionImpl,
@@ -86,7 +85,6 @@ __all__ = [
     "PPOConfig",
     "Schedule",
     "AdvantageNormalization",
-    "ENTROPY_COEF_BY_STAGE",
     # JSON and errors
     "ConfigError",
     "ConfigFileError",

@@ -19,7 +19,6 @@ __all__ = [
     "NetworkConfig",
     "Schedule",
     "AdvantageNormalization",
-    "ENTROPY_COEF_BY_STAGE",
     "PPOConfig",
 ]
 
@@ -136,17 +135,14 @@ Schedule = Literal["adaptive", "fixed"]
 AdvantageNormalization = Literal["batch", "minibatch", "none"]
 """Where the advantages are normalised (``PPOConfig.advantage_normalization``)."""
 
-ENTROPY_COEF_BY_STAGE = {1: 0.005, 2: 0.002}
-"""The paper's entropy coefficient per training stage (its PPO table)."""
-
-
 @dataclasses.dataclass(frozen=True)
 class PPOConfig:
     """PPO hyper-parameters; defaults are the paper's table, then rsl_rl's for the rest.
 
     Attributes:
       clip_param: surrogate and value clip range (0.2).
-      entropy_coef: entropy bonus weight (0.005, stage 1; :meth:`for_stage`).
+      entropy_coef: entropy bonus weight (0.005, the paper's stage 1; stage 2's is
+        ``TrainConfig.stage2_entropy_coef``).
       gamma: discount (0.99).
       gae_lambda: GAE lambda (0.95).
       desired_kl: adaptive learning rate target (0.01).
@@ -171,7 +167,7 @@ class PPOConfig:
     """
 
     clip_param: float = 0.2
-    entropy_coef: float = ENTROPY_COEF_BY_STAGE[1]
+    entropy_coef: float = 0.005
     gamma: float = 0.99
     gae_lambda: float = 0.95
     desired_kl: float = 0.01
@@ -191,13 +187,3 @@ class PPOConfig:
     normalized_fields: tuple[str, ...] = ("proprio", "privileged")
     obs_clip: float = 10.0
     grad_chunks: int = 1
-
-    @classmethod
-    def for_stage(cls, stage: int, **overrides) -> PPOConfig:
-        """The paper's configuration of training stage ``stage`` (1 or 2), with ``overrides``."""
-        if stage not in ENTROPY_COEF_BY_STAGE:
-            raise ValueError(
-                f"PPOConfig.for_stage: argument 'stage' is {stage!r}; "
-                f"expected one of {tuple(ENTROPY_COEF_BY_STAGE)}"
-            )
-        return cls(**{"entropy_coef": ENTROPY_COEF_BY_STAGE[stage], **overrides})

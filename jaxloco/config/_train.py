@@ -12,7 +12,7 @@ import dataclasses
 from jaxloco import randomization as randomization_lib
 from jaxloco import terrain as terrain_lib
 from jaxloco.config._env import EnvConfig
-from jaxloco.config._learning import ENTROPY_COEF_BY_STAGE, NetworkConfig, PPOConfig
+from jaxloco.config._learning import NetworkConfig, PPOConfig
 
 __all__ = ["TrainConfig", "PRESETS", "LOGGERS"]
 
@@ -66,7 +66,7 @@ class TrainConfig:
     network: NetworkConfig = NetworkConfig()
     ppo: PPOConfig = PPOConfig()
     stage2_iteration: int | None = None
-    stage2_entropy_coef: float = ENTROPY_COEF_BY_STAGE[2]
+    stage2_entropy_coef: float = 0.002
     checkpoint_every: int = 500
     keep_checkpoints: int = 3
     log_every: int = 1
@@ -157,9 +157,7 @@ PRESETS: dict[str, TrainConfig] = {
         iterations=15000,
         env=EnvConfig(terrain=terrain_lib.TRAINING),
         network=NetworkConfig(compute_dtype="bfloat16"),
-        ppo=PPOConfig.for_stage(1),
         stage2_iteration=10000,
-        stage2_entropy_coef=ENTROPY_COEF_BY_STAGE[2],
         checkpoint_every=500,
     ),
 }

@@ -387,7 +387,8 @@ def make_train_iteration(env, ppo: PPO, config: TrainConfig, mesh: Mesh | None =
 
     A ``lax.scan`` of ``config.rollout_steps`` (T) steps of ``jax.vmap(env.step)`` over the
     ``B = config.num_envs`` robots, actions from ``ppo.act``; the :class:`~jaxloco.ppo.Rollout`
-    ``[T, B]`` (time-outs bootstrapped with ``rollout.value``, rsl_rl's rule); ``ppo.update``.
+    ``[T, B]`` (time-outs bootstrapped with ``rollout.policy.value``, rsl_rl's rule);
+    ``ppo.update``.
     Running episode returns are kept in the carry and the completed ones averaged.
 
     Args:

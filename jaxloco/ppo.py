@@ -99,6 +99,7 @@ __all__ = [
     "explained_variance",
     "rollout_from_outputs",
 ]
+
 Params = Any
 
 

@@ -19,7 +19,8 @@
 #               $TRAIN_SETS: more --set words for the run (a new run's, or changes on resume)
 #   evaluate    the paper's full protocol in parts (bench/protocol.py) for the committed state of
 #               $EVAL_RUNS (default policies/paper-footmap-attention), going on from the parts
-#               committed under docs/results/protocol/; new part CSVs in $OUT/protocol.tgz
+#               committed under docs/results/protocol/ (and those an earlier command on the same
+#               warm machine ran, kept under runs/protocol/); new part CSVs in $OUT/protocol.tgz
 #   brax        brax's PPO beside ours on the same jaxloco environment (bench/brax_vs_jaxloco.py,
 #               flat preset, MLP): env alone, training env steps/s, reward; $OUT/brax_vs_jaxloco.json
 #               (carry .whl-peer as well as .whl)
@@ -176,12 +177,16 @@ task_curve() {  # task_curve BUDGET_S
 
 task_evaluate() {  # task_evaluate BUDGET_S
   local budget=$1 start=$SECONDS spec left
+  # parts an earlier command on this (warm) machine ran but this tree lacks: runs/ is git-ignored,
+  # so it stays on the machine between commands, where untracked CSVs do not
+  [ -d runs/protocol ] && cp -rn runs/protocol/. docs/results/protocol/
   for spec in ${EVAL_RUNS:-policies/paper-footmap-attention}; do
     left=$(( budget - (SECONDS - start) - 20 ))
     [ "$left" -gt 60 ] || break
     timeout "$left" python3 bench/protocol.py run "$spec" --time-limit $(( left - 10 )) \
       ${EVAL_N:+--num-robots $EVAL_N} 2>&1 | tee -a "$OUT/log"
   done
+  mkdir -p runs/protocol && cp -r docs/results/protocol/. runs/protocol/
   find docs/results/protocol -name '*.csv' -newer "$OUT/gpu.txt" -print0 |
     tar czf "$OUT/protocol.tgz" --null -T -
 }

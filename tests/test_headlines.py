@@ -22,7 +22,8 @@ from jaxloco import terrain
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
-PFA = "protocol/paper-footmap-attention-1678"  # the paper's full protocol, one H100
+PFA = "protocol/paper-footmap-attention-1678"  # the paper's full protocol, one H100, 5 cm terrain
+PFA2 = "protocol/paper-footmap-attention-2848"  # retrained on the 2 cm terrain; 12 of 15 terrains
 HM = "protocol/heading-mlp-426"
 
 
@@ -172,12 +173,48 @@ def test_the_papers_rows_are_the_papers(path):
                                              f"{figures[2]:.3f}", f"{figures[3]:.1f}"], name
 
 
+def _of_15(rows) -> str:
+    """What a cell adds to an overall figure of fewer than the protocol's 15 terrains."""
+    n, every = len({r["terrain"] for r in rows}), len(terrain.TRAINING_TYPES + terrain.OOD_TYPES)
+    return "" if n == every else f" ({n} of {every} terrains)"
+
+
+def test_results_retrained_tables():
+    """The 2,848-iteration state's tables (12 of the 15 terrains), beside the 1,678-iteration
+    state's cells of the same terrains."""
+    header = "paper-footmap-attention @2,848"
+    new = select(PFA2, ahead)
+    kept = {r["terrain"] for r in new}
+    old = [r for r in select(PFA, ahead) if r["terrain"] in kept]
+    for first, rows in [
+        ("12 of the 15 terrains", new),
+        ("six training terrains", select(PFA2, ahead, training)),
+        ("six out-of-domain terrains (beams, circles, gaps, pallets, pits, small stones)",
+         select(PFA2, ahead, ood)),
+        ("@1,678 on the 5 cm terrain, the same 12 terrains", old),
+        ("@1,678 on the 5 cm terrain, the same six out-of-domain terrains", ood(old)),
+    ]:
+        assert_overall(doc_row(RESULTS_MD, header, first), rows)
+    header = "state and terrain, success % (mean over levels 0-9)"
+    for first, rows in [("@1,678, 5 cm terrain", old), ("@2,848, 2 cm terrain", new)]:
+        row = doc_row(RESULTS_MD, header, first)
+        assert len(row) == 13 and row == {header: first, **per_terrain(rows)}
+    header = "@2,848, success % by level, 1000 robots"
+    for name in ("stones", "gaps", "pits", "stairs_up"):
+        row = doc_row(RESULTS_MD, header, name)
+        assert {k: v for k, v in row.items() if k.isdigit()} == by_level(new, name), name
+
+
 def test_readme_headline_is_the_full_protocol():
     for first, rows in [
-        ("jaxloco: the paper's method (`paper-footmap-attention`), 1,678 iterations",
-         select(PFA, ahead)),
+        ("jaxloco: the paper's method (`paper-footmap-attention`), 2,848 iterations, 2 cm terrain",
+         select(PFA2, ahead)),
+        ("jaxloco: the paper's method, 1,678 iterations, 5 cm terrain", select(PFA, ahead)),
         ("jaxloco: MLP baseline, heading-tied (`heading-mlp`), 426 iterations", select(HM, ahead)),
-        ("jaxloco: the paper's method, six training terrains", select(PFA, ahead, training)),
+        ("jaxloco: the paper's method @2,848, six training terrains",
+         select(PFA2, ahead, training)),
+        ("jaxloco: the paper's method @1,678, six training terrains",
+         select(PFA, ahead, training)),
         ("jaxloco: MLP baseline, six training terrains", select(HM, ahead, training)),
     ]:
         assert_overall(doc_row(README, "method", first), rows)
@@ -222,7 +259,7 @@ def test_results_reduced_evaluations():
     training_cells = [  # the training-progress table of the paper's method
         ("111", select("paper_heading_held_cpu.csv", ours, levels(0, 3, 6, 9))),
         ("1,274", select("paper_footmap_attention_1274_training_h100.csv")),
-        ("1,678 (committed)", select("paper_footmap_attention_1678_training_cpu.csv")),
+        ("1,678 (5 cm terrain)", select("paper_footmap_attention_1678_training_cpu.csv")),
     ]
     for first, rows in training_cells:
         row = doc_row(RESULTS_MD, "iterations", first)
@@ -247,14 +284,18 @@ def test_results_reduced_evaluations():
 def test_results_comparison_and_policy_tables():
     at_0369 = levels(0, 3, 6, 9)
     for first, rows in [
-        (("ours: paper-footmap-attention @1,678 (committed)", "all 15"), select(PFA, ahead)),
+        (("ours: paper-footmap-attention @1,678 (5 cm terrain)", "all 15"), select(PFA, ahead)),
+        (("ours: paper-footmap-attention @2,848 (committed, 2 cm terrain)", "12 of 15"),
+         select(PFA2, ahead)),
+        (("ours: paper-footmap-attention @2,848 (committed, 2 cm terrain)", "six training"),
+         select(PFA2, ahead, training)),
         (("ours: heading-mlp @426", "all 15"), select(HM, ahead)),
-        (("ours: paper-footmap-attention @1,678 (committed)", "six training"),
+        (("ours: paper-footmap-attention @1,678 (5 cm terrain)", "six training"),
          select(PFA, ahead, training)),
         (("ours: heading-mlp @426", "six training"), select(HM, ahead, training)),
         (("ours: paper-footmap-attention @1,274",),
          select("paper_footmap_attention_1274_training_h100.csv")),
-        (("ours: paper-footmap-attention @1,678 (committed; evaluated on the CPU)",),
+        (("ours: paper-footmap-attention @1,678 (5 cm terrain; evaluated on the CPU)",),
          select("paper_footmap_attention_1678_training_cpu.csv")),
         (("ours: heading-mlp @426 (evaluated on the CPU)",),
          select("heading_mlp426_all_terrains_cpu.csv", ahead, training, at_0369)),
@@ -263,11 +304,12 @@ def test_results_comparison_and_policy_tables():
         assert_overall(doc_row(RESULTS_MD, "method", *first), rows)
     columns = ("success %, the paper's protocol", "success %, six training terrains")
     for path, header in [(RESULTS_MD, "policy"), (POLICIES, "folder")]:
-        for name, source in [("paper-footmap-attention", PFA), ("heading-mlp", HM)]:
+        for name, source in [("paper-footmap-attention", PFA2), ("heading-mlp", HM)]:
             first = name if path == RESULTS_MD else f"`{name}`"
             row = doc_row(path, header, first)
-            assert [row[c] for c in columns] == [overall(select(source, ahead))[0],
-                                                 overall(select(source, ahead, training))[0]]
+            assert [row[c] for c in columns] == [
+                overall(select(source, ahead))[0] + _of_15(select(source, ahead)),
+                overall(select(source, ahead, training))[0]]
 
 
 def test_the_flat_policy_table():

@@ -1,5 +1,6 @@
 """The curriculum grid of ``jaxloco.terrain``: ``TerrainConfig`` and its presets, and the grid
-assembled from the generators' tiles (``build_grid``, ``grid_from_heights``, tile look-ups).
+assembled from the generators' tiles (``build_grid``, the evaluation's ``build_eval_grid``,
+``grid_from_heights``, tile look-ups).
 
 Host-side assembly: it calls the generators (one jitted, vmapped function per terrain and tile)
 and knows nothing of sampling or MuJoCo. Import the names from ``jaxloco.terrain``.
@@ -296,6 +297,64 @@ def build_grid(
         border_size=float(config.border_size),
         type_names=names,
         levels=rows,
+        num_levels=config.num_levels,
+    )
+
+
+def build_eval_grid(
+    key: jax.Array,
+    config: TerrainConfig,
+    columns: Sequence[tuple[str, int]],
+    rows: int,
+) -> TerrainGrid:
+    """The evaluation's grid: one column per ``(terrain, level)``, ``rows`` copies of its tile
+    along +x.
+
+    Tiles are ``build_grid``'s (same key, name and level give the same heights), so a column
+    holds one difficulty level however far a robot walks along +x (``jaxloco.evaluation``'s
+    protocol and the player's worlds, ``jaxloco.export.build_world_model``, are built on it).
+
+    Args:
+      key: terrain PRNG key.
+      config: tile size, resolution, border, pit depth and ``num_levels`` (for the difficulty).
+      columns: ``(terrain name, level)`` per column, in order.
+      rows: tiles along x (>= 1).
+
+    Returns:
+      A ``TerrainGrid`` with ``tile_origins`` ``(rows, len(columns), 3)``; spawn at row 0.
+      ``type_names`` are ``"<terrain>/<level>"``.
+    """
+    if not columns or rows < 1:
+        raise ValueError(f"build_eval_grid: need columns and rows >= 1; got {len(columns)}, "
+                         f"{rows}")
+    s = config.horizontal_scale
+    b = round(config.border_size / s)
+    blocks, origins = [], []
+    for level in sorted({lv for _, lv in columns}):
+        names = [t for t, lv in columns if lv == level]
+        grid = build_grid(key, config, types=names, levels=(level,) * rows)
+        blocks.append((names, level, grid))
+    # reorder to the requested column order
+    by_col = {}
+    for names, level, grid in blocks:
+        inner = grid.heights[b: grid.heights.shape[0] - b, b: grid.heights.shape[1] - b]
+        n = tile_cells(config.tile_size, s)
+        for j, name in enumerate(names):
+            by_col[(name, level)] = (inner[:, j * n:(j + 1) * n], grid.tile_origins[:, j])
+    heights = jnp.concatenate([by_col[c][0] for c in columns], axis=1)
+    for j, c in enumerate(columns):
+        o = by_col[c][1]
+        origins.append(o.at[:, 1].set((j + 0.5) * config.tile_size))
+    return TerrainGrid(
+        heights=jnp.pad(heights, b, constant_values=0.0),
+        origin_xy=jnp.full((2,), -config.border_size + s / 2, jnp.float32),
+        tile_origins=jnp.stack(origins, axis=1),
+        type_weights=jnp.full((len(columns),), 1.0 / len(columns), jnp.float32),
+        horizontal_scale=float(s),
+        tile_size=float(config.tile_size),
+        border_size=float(config.border_size),
+        type_names=tuple(f"{t}/{lv}" for t, lv in columns),
+        levels=(0,) * rows,
         num_levels=config.num_levels,
     )
 

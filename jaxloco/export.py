@@ -313,7 +313,7 @@ def build_world_model(
 ) -> tuple[mujoco.MjModel, np.ndarray]:
     """The robot (``jaxloco.robot.build_model``) on one terrain tile type and level (uses JAX).
 
-    The terrain is the evaluation's (``jaxloco.evaluation.build_eval_grid``): copies of the
+    The terrain is the evaluation's (``jaxloco.terrain.build_eval_grid``): copies of the
     ``(terrain, level)`` tile along +x, ``length_m`` of them, inside a flat 5 m border; the tiles
     are those of ``terrain_seed`` (evaluation: 1, training: 0), at the evaluation's cells, but
     ``"flat"`` at the ``FLAT`` preset's (5 cm: the cell size changes a foot's contacts).
@@ -338,7 +338,7 @@ def build_world_model(
     """
     import jax
 
-    from jaxloco import evaluation, robot
+    from jaxloco import robot
     from jaxloco import terrain as terrain_lib
 
     cfg = terrain_lib.EVALUATION
@@ -351,7 +351,7 @@ def build_world_model(
         raise ValueError(f"build_world_model: argument 'level' is {level}; expected 0.."
                          f"{cfg.num_levels - 1}")
     rows = max(1, math.ceil(length_m / cfg.tile_size))
-    grid = evaluation.build_eval_grid(jax.random.PRNGKey(terrain_seed), cfg, [(terrain, level)],
+    grid = terrain_lib.build_eval_grid(jax.random.PRNGKey(terrain_seed), cfg, [(terrain, level)],
                                       rows)
     hf = terrain_lib.to_hfield(grid, base_depth=cfg.base_depth)
     rc = robot.RobotConfig(

@@ -171,7 +171,9 @@ in legged_gym's per-robot collision groups, so many may share a tile), ``proport
 probabilities with which a robot's column is drawn at its first reset, and a name repeated in
 ``types`` adds another random instance. A tile depends only on ``(key, type name, level)`` (and
 the copy number of a repeated name), so an evaluation grid of chosen types and levels has the
-same tiles as the training grid built from the same key.
+same tiles as the training grid built from the same key. ``build_eval_grid`` builds such a grid:
+one column per (terrain, level), that tile repeated along +x (the evaluation protocol's grid, and
+the player's worlds).
 """
 
 from __future__ import annotations
@@ -208,6 +210,7 @@ from jaxloco._terrain_grid import (
     TRAINING,
     TerrainConfig,
     TerrainGrid,
+    build_eval_grid,
     build_grid,
     grid_from_heights,
     spawn_origins,
@@ -254,6 +257,7 @@ __all__ = [
     "TEST",
     "TerrainGrid",
     "build_grid",
+    "build_eval_grid",
     "grid_from_heights",
     "tile_key",
     "tile_cells",

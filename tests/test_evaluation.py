@@ -265,7 +265,7 @@ def test_the_rollout_takes_the_terrain_as_an_argument_not_a_constant():
 def test_eval_grid_columns_hold_one_level_along_x():
     cfg = terrain.TEST
     cols = [("stones", 2), ("smooth", 0)]
-    grid = ev.build_eval_grid(jax.random.PRNGKey(0), cfg, cols, rows=2)
+    grid = terrain.build_eval_grid(jax.random.PRNGKey(0), cfg, cols, rows=2)
     assert grid.tile_origins.shape == (2, 2, 3)
     ref = terrain.build_grid(jax.random.PRNGKey(0), cfg, types=("stones",), levels=(2,))
     np.testing.assert_array_equal(terrain.tile_heights(grid, 0, 0),
@@ -273,6 +273,8 @@ def test_eval_grid_columns_hold_one_level_along_x():
     np.testing.assert_array_equal(terrain.tile_heights(grid, 1, 0),
                                   terrain.tile_heights(ref, 0, 0))
     np.testing.assert_allclose(grid.tile_origins[0, 1, :2], [2.0, 6.0])
+    with pytest.warns(DeprecationWarning, match="jaxloco.terrain.build_eval_grid"):
+        assert ev.build_eval_grid is terrain.build_eval_grid  # the old path still works
 
 
 # --------------------------------------------------------------------------------------------

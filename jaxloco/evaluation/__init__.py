@@ -17,12 +17,12 @@ Protocol (the paper's section "Evaluation Details"):
   (``sum |tau * qdot|``). Only each robot's first episode counts: the environment resets a robot
   inside ``step`` when its episode ends, and everything after that is masked out.
 
-The evaluation grid (:func:`build_eval_grid`): one column per (terrain, level), ``rows`` copies
-of that tile along +x (the walking direction), so a robot walks 20 m over one difficulty; the
-tiles are those of ``jaxloco.terrain.build_grid`` with the same key (``terrain_seed``; training
-uses 0, evaluation 1 by default, i.e. unseen instances of the same terrain families). All
-(terrain, level) pairs share one environment and one compiled rollout; robots are simulated in
-chunks of ``batch_size``.
+The evaluation grid (``jaxloco.terrain.build_eval_grid``): one column per (terrain, level),
+``rows`` copies of that tile along +x (the walking direction), so a robot walks 20 m over one
+difficulty; the tiles are those of ``jaxloco.terrain.build_grid`` with the same key
+(``terrain_seed``; training uses 0, evaluation 1 by default, i.e. unseen instances of the same
+terrain families). All (terrain, level) pairs share one environment and one compiled rollout;
+robots are simulated in chunks of ``batch_size``.
 
 Commands: the environment samples ``(v, 0, 0)`` with ``v = EvalConfig.velocity`` (its command
 ranges are set to that point); robots of the velocity sweep get their own ``v`` written into
@@ -45,6 +45,7 @@ Example::
 
 from __future__ import annotations
 
+from jaxloco._moved import moved
 from jaxloco.evaluation._diagnostics import (
     HEADING_OFFSETS_DEG,
     SWEEP_DIRECTIONS_DEG,
@@ -72,7 +73,6 @@ from jaxloco.evaluation._report import (
 from jaxloco.evaluation._setup import (
     EvalConfig,
     Task,
-    build_eval_grid,
     eval_env_config,
     make_eval_env,
     make_tasks,
@@ -89,7 +89,6 @@ __all__ = [
     "constant_policy",
     "load_policy",
     "eval_env_config",
-    "build_eval_grid",
     "make_tasks",
     "make_eval_env",
     "set_commands",
@@ -109,3 +108,6 @@ __all__ = [
     "plot_results",
     "render_gif",
 ]
+
+# The evaluation grid is a terrain function (jaxloco.terrain); the old path warns.
+__getattr__ = moved(__name__, {"build_eval_grid": "jaxloco.terrain"})

@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
@@ -23,7 +22,6 @@ from jaxloco.randomization import NO_RANDOMIZATION
 __all__ = [
     "EvalConfig",
     "eval_env_config",
-    "build_eval_grid",
     "Task",
     "make_tasks",
     "set_commands",
@@ -158,62 +156,6 @@ def _rows_needed(cfg: EvalConfig, spawn_xy_range: float) -> int:
     return max(1, math.ceil(reach / cfg.terrain.tile_size))
 
 
-def build_eval_grid(
-    key: jax.Array,
-    config: terrain_lib.TerrainConfig,
-    columns: Sequence[tuple[str, int]],
-    rows: int,
-) -> terrain_lib.TerrainGrid:
-    """One grid column per ``(terrain, level)``, ``rows`` copies of its tile along +x.
-
-    Tiles are ``build_grid``'s (same key, name and level give the same heights), so a column
-    holds one difficulty level however far a robot walks along +x.
-
-    Args:
-      key: terrain PRNG key.
-      config: tile size, resolution, border, pit depth and ``num_levels`` (for the difficulty).
-      columns: ``(terrain name, level)`` per column, in order.
-      rows: tiles along x (>= 1).
-
-    Returns:
-      A ``TerrainGrid`` with ``tile_origins`` ``(rows, len(columns), 3)``; spawn at row 0.
-      ``type_names`` are ``"<terrain>/<level>"``.
-    """
-    if not columns or rows < 1:
-        raise ValueError(f"build_eval_grid: need columns and rows >= 1; got {len(columns)}, "
-                         f"{rows}")
-    s = config.horizontal_scale
-    b = round(config.border_size / s)
-    blocks, origins = [], []
-    for level in sorted({lv for _, lv in columns}):
-        names = [t for t, lv in columns if lv == level]
-        grid = terrain_lib.build_grid(key, config, types=names, levels=(level,) * rows)
-        blocks.append((names, level, grid))
-    # reorder to the requested column order
-    by_col = {}
-    for names, level, grid in blocks:
-        inner = grid.heights[b: grid.heights.shape[0] - b, b: grid.heights.shape[1] - b]
-        n = terrain_lib.tile_cells(config.tile_size, s)
-        for j, name in enumerate(names):
-            by_col[(name, level)] = (inner[:, j * n:(j + 1) * n], grid.tile_origins[:, j])
-    heights = jnp.concatenate([by_col[c][0] for c in columns], axis=1)
-    for j, c in enumerate(columns):
-        o = by_col[c][1]
-        origins.append(o.at[:, 1].set((j + 0.5) * config.tile_size))
-    return terrain_lib.TerrainGrid(
-        heights=jnp.pad(heights, b, constant_values=0.0),
-        origin_xy=jnp.full((2,), -config.border_size + s / 2, jnp.float32),
-        tile_origins=jnp.stack(origins, axis=1),
-        type_weights=jnp.full((len(columns),), 1.0 / len(columns), jnp.float32),
-        horizontal_scale=float(s),
-        tile_size=float(config.tile_size),
-        border_size=float(config.border_size),
-        type_names=tuple(f"{t}/{lv}" for t, lv in columns),
-        levels=(0,) * rows,
-        num_levels=config.num_levels,
-    )
-
-
 class Task(NamedTuple):
     """The robots to simulate, one entry per robot (host numpy arrays ``(N,)``).
 
@@ -305,10 +247,10 @@ def set_commands(env: LocomotionEnv, state, velocity: jnp.ndarray,
 def make_eval_env(base: EnvConfig, cfg: EvalConfig) -> tuple[LocomotionEnv, Task]:
     """The evaluation environment of ``(base, cfg)`` and its robots.
 
-    The environment is :func:`eval_env_config` of ``base`` on :func:`build_eval_grid`'s tiles
-    (spawn headings uniform in ``[-pi, pi]`` with ``cfg.random_heading``). The last few are kept
-    (``lru_cache``), so evaluating several checkpoints of one run builds the grid and the model
-    once.
+    The environment is :func:`eval_env_config` of ``base`` on
+    :func:`jaxloco.terrain.build_eval_grid`'s tiles (spawn headings uniform in ``[-pi, pi]``
+    with ``cfg.random_heading``). The last few are kept (``lru_cache``), so evaluating several
+    checkpoints of one run builds the grid and the model once.
 
     Args:
       base: the environment the policy was trained in.
@@ -320,8 +262,8 @@ def make_eval_env(base: EnvConfig, cfg: EvalConfig) -> tuple[LocomotionEnv, Task
     """
     env_cfg = eval_env_config(base, cfg)
     task = make_tasks(cfg)
-    grid = build_eval_grid(jax.random.PRNGKey(cfg.terrain_seed), cfg.terrain, task.columns,
-                           _rows_needed(cfg, env_cfg.spawn_xy_range))
+    grid = terrain_lib.build_eval_grid(jax.random.PRNGKey(cfg.terrain_seed), cfg.terrain,
+                                       task.columns, _rows_needed(cfg, env_cfg.spawn_xy_range))
     if cfg.random_heading:
         env_cfg = dataclasses.replace(env_cfg, spawn_yaw_range=math.pi, spawn_yaw=0.0)
     return LocomotionEnv(env_cfg, grid=grid), task

@@ -35,6 +35,7 @@ from jaxloco import checkpoint
 from jaxloco import config as config_lib
 from jaxloco import evaluation as ev
 from jaxloco import terrain as terrain_lib
+from jaxloco.policy import load_policy
 
 RESULTS = Path("docs/results/protocol")
 
@@ -89,7 +90,7 @@ def run(args) -> int:
         name = f"{method}-random-heading" if fields.get("random_heading") else method
 
         def loader(obs, name=name):
-            return ev.load_policy(run_dir, obs, step=step, name=name)
+            return load_policy(run_dir, step, obs_example=obs, name=name)
 
         start = time.perf_counter()
         rows = ev.evaluate_policy(loader, base, cfg, progress=False)

@@ -11,11 +11,12 @@ checkout.
 The command line is ``jaxloco/scripts/evaluate.py`` (``--help`` lists every flag). In code::
 
     from jaxloco import config, evaluation
+    from jaxloco.policy import load_policy
 
     base = config.load_config("policies/flat-mlp").env
     cfg = evaluation.EvalConfig(terrains=("smooth",), levels=(0, 5), num_robots=100)
     rows = evaluation.evaluate_policy(
-        lambda obs: evaluation.load_policy("policies/flat-mlp", obs), base, cfg)
+        lambda obs: load_policy("policies/flat-mlp", obs_example=obs), base, cfg)
     print(evaluation.markdown_tables(rows))
 """
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from jaxloco import config as config_lib
 from jaxloco import evaluation as ev
+from jaxloco.policy import load_policy
 
 
 def main(argv=None) -> int:
@@ -53,7 +54,7 @@ def main(argv=None) -> int:
     loaded = {}
 
     def loader(obs):
-        loaded["policy"] = ev.load_policy(args.run, obs, step=args.step)
+        loaded["policy"] = load_policy(args.run, args.step, obs_example=obs)
         return loaded["policy"]
 
     headings = (" ".join(f"{h:g}" for h in args.spawn_headings) if args.terms

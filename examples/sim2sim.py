@@ -1,4 +1,5 @@
-"""Sim-to-sim: a policy's success on the same robots in MJX and in C MuJoCo (``jaxloco.play``).
+"""Sim-to-sim: a policy's success on the same robots in MJX and in C MuJoCo
+(``jaxloco.evaluation.compare_with_mjx``, the player's ``jaxloco.play.Simulation``).
 
     python examples/sim2sim.py policies/flat-mlp                         # flat, 32 robots, 20 s
     python examples/sim2sim.py policies/flat-mlp --onnx exported/flat-mlp --json out.json
@@ -25,7 +26,8 @@ import json
 import sys
 from pathlib import Path
 
-from jaxloco import play
+from jaxloco import evaluation
+from jaxloco.policy import load_policy
 
 CSV_COLUMNS = (
     "terrain", "level", "robots", "seed", "duration_s", "velocity", "native_ccd",
@@ -41,7 +43,7 @@ def _counts(d: dict) -> str:
 
 
 def csv_row(r: dict) -> dict:
-    """One :data:`CSV_COLUMNS` row of a :func:`jaxloco.play.compare_grid` cell."""
+    """One :data:`CSV_COLUMNS` row of a :func:`jaxloco.evaluation.compare_grid` cell."""
     x, c = r["mjx"], r["mujoco"]
     return {
         "terrain": r["terrain"], "level": r["level"], "robots": r["num_robots"],
@@ -89,7 +91,7 @@ def main(argv=None) -> int:
     p.add_argument("--json", type=Path, help="write the result (a grid: the list) here")
     p.add_argument("--csv", type=Path, help="write one row per cell here (CSV_COLUMNS)")
     args = p.parse_args(argv)
-    c_policy = None if args.onnx is None else play.load_policy(args.onnx)[0]
+    c_policy = None if args.onnx is None else load_policy(args.onnx, prefer="onnx")
     settings = dict(num_robots=args.num_robots, duration_s=args.duration,
                     velocity=args.velocity, seed=args.seed, native_ccd=args.native_ccd)
     grid = args.terrains is not None or args.levels is not None
@@ -100,15 +102,16 @@ def main(argv=None) -> int:
                   f"{100 * x['fell']:.1f} %; C MuJoCo success {100 * c['success']:.1f} % falls "
                   f"{100 * c['fell']:.1f} % ({c['wall_s']:.0f} s)", flush=True)
 
-        result = play.compare_grid(args.run, c_policy, terrains=args.terrains or [args.terrain],
-                                   levels=args.levels or [args.level], on_cell=on_cell,
-                                   **settings)
+        result = evaluation.compare_grid(args.run, c_policy,
+                                         terrains=args.terrains or [args.terrain],
+                                         levels=args.levels or [args.level], on_cell=on_cell,
+                                         **settings)
         rows = result
         print(markdown_table(rows))
         text = json.dumps(result, indent=1)
     else:
-        result = play.compare_with_mjx(args.run, c_policy, terrain=args.terrain,
-                                       level=args.level, **settings)
+        result = evaluation.compare_with_mjx(args.run, c_policy, terrain=args.terrain,
+                                             level=args.level, **settings)
         rows = [result]
         text = json.dumps(result, indent=1)
         print(text)

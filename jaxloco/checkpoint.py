@@ -28,21 +28,24 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import importlib
 import io
 import math
+import shutil
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 
 from jaxloco import _logs
-
-if TYPE_CHECKING:
-    from jaxloco.config import TrainConfig
+from jaxloco.config import load_config
+from jaxloco.learner import make_stage_ppo
+from jaxloco.observation import Observation
 
 __all__ = [
     "CheckpointError",
@@ -56,8 +59,6 @@ __all__ = [
     "save_policy",
     "restore_train_state",
     "read_meta",
-    "LoadedPolicy",
-    "load_policy",
 ]
 
 
@@ -231,8 +232,6 @@ def observation_example(spec: dict):
     Raises:
       CheckpointError: a spec of another type.
     """
-    from jaxloco.observation import Observation
-
     if not isinstance(spec, dict) or spec.get("type") != "Observation":
         raise CheckpointError(f"observation_example: argument 'spec' must describe an "
                               f"Observation; got {spec!r}")
@@ -493,8 +492,6 @@ def save_policy(
       FileExistsError: ``run_dir`` holds checkpoints and ``overwrite`` is false.
       ValueError: ``step`` is negative.
     """
-    import shutil
-
     import orbax.checkpoint as ocp
 
     if int(step) < 0:
@@ -567,9 +564,6 @@ def restore_train_state(
     run_dir = Path(run_dir)
     on_skip = on_skip or _print_skip
     if ppo is None:
-        from jaxloco.config import load_config
-        from jaxloco.learner import make_stage_ppo
-
         ppo = make_stage_ppo(load_config(run_dir))
     if not run_dir.is_dir():
         raise CheckpointError(f"{run_dir}: not a directory")
@@ -604,97 +598,13 @@ def restore_train_state(
     raise _no_intact(run_dir, skipped)
 
 
-# --------------------------------------------------------------------------------------------
-# The policy of a run
-# --------------------------------------------------------------------------------------------
+# The policy of a run is read by the one loader, jaxloco.policy; the old paths warn.
+_MOVED = {"load_policy": "load_policy", "LoadedPolicy": "Policy"}
 
 
-class LoadedPolicy(NamedTuple):
-    """A run's deterministic policy as :func:`load_policy` reads it: the function and what it is.
-
-    Attributes:
-      apply: ``apply(params, obs) -> (..., 12)``, the action means (the Gaussian's mean) of
-        batched observations: ``ppo.mode`` of the run's actor-critic, pure and jit-able; one
-        function object per architecture (``jaxloco.learner.make_stage_ppo``), so the policies of
-        one architecture share the compiled rollouts that take it as a static argument.
-      params: its :class:`~jaxloco.ppo.TrainState` (parameters and observation normaliser).
-      config: the run's :class:`~jaxloco.config.TrainConfig` (its ``config.json``).
-      step: the checkpoint step read (iterations done).
-      directory: the run directory.
-    """
-
-    apply: Callable[[Any, Any], jax.Array]
-    params: Any
-    config: TrainConfig
-    step: int
-    directory: Path
-
-    def act(self, proprio: jax.Array, scan_xyz: jax.Array, footmap: jax.Array) -> jax.Array:
-        """The policy on the three inputs a robot has (what ``jaxloco.export`` converts to ONNX).
-
-        Pure and jit-able: the parameters and the normaliser are closed over; the critic's
-        privileged inputs are fed zeros (the actor never reads them).
-
-        Args:
-          proprio: ``(B, 48)`` raw proprioception (``jaxloco.observation.PROPRIO_SLICES``).
-          scan_xyz: ``(B, 17, 11, 3)`` m, the height scan in the yaw frame.
-          footmap: ``(B, 17, 11, 4)`` the foot position map.
-
-        Returns:
-          ``(B, 12)`` actions (joint targets ``q_default + action_scale * action``).
-        """
-        from jaxloco.env import NUM_PRIVILEGED
-        from jaxloco.observation import Observation
-
-        privileged = jnp.zeros(proprio.shape[:-1] + (NUM_PRIVILEGED,), proprio.dtype)
-        return self.apply(self.params, Observation(proprio, scan_xyz, footmap, privileged))
-
-
-def load_policy(
-    run_dir: str | Path,
-    step: int | None = None,
-    *,
-    obs_example=None,
-    on_skip: _SkipFn | None = None,
-) -> LoadedPolicy:
-    """The deterministic policy of a run directory or of a policy directory: the one loader.
-
-    ``jaxloco.evaluation.load_policy``, ``jaxloco.export`` (ONNX), ``jaxloco.play`` (plain
-    MuJoCo) and ``examples/export_policy.py`` all read policies through it. The PPO comes from
-    the run's ``config.json`` (``jaxloco.learner.make_stage_ppo``), the parameter shapes from the
-    observation spec the checkpoint records; a damaged newest checkpoint is skipped (one
-    ``on_skip`` report) for the newest intact one, unless ``step`` is given. A run that another
-    process is training at that moment (:func:`jaxloco.rundir.holder`) is read all the same, from
-    its newest complete checkpoint (orbax writes a checkpoint under a temporary name and renames
-    it once whole), and one line on stderr says which.
-
-    Args:
-      run_dir: a ``jaxloco.training.train`` run directory or a :func:`save_policy` one (both
-        with ``config.json`` and ``checkpoints/``).
-      step: checkpoint step (iterations done); default the newest intact one.
-      obs_example: one robot's observation, which fixes the parameter shapes (default: the
-        checkpoint's observation spec; checkpoints written before they recorded one need it).
-      on_skip: ``f(run_dir, step, why)`` for each skipped checkpoint (default: one line on
-        stderr).
-
-    Returns:
-      The :class:`LoadedPolicy`, on the default device.
-
-    Raises:
-      jaxloco.config.ConfigError: ``config.json`` is missing or invalid.
-      CheckpointError: no checkpoint, none intact, ``step`` absent or unreadable, or one of
-        another network.
-    """
-    from jaxloco.config import load_config
-    from jaxloco.learner import make_stage_ppo
-    from jaxloco.rundir import holder
-
-    config = load_config(run_dir)
-    ppo = make_stage_ppo(config)
-    state, got = restore_train_state(run_dir, ppo, obs_example, step, on_skip=on_skip)
-    who = holder(run_dir)
-    if who is not None:  # a run being trained: what was read may be superseded in minutes
-        print(f"{run_dir} is being trained now by {who.describe()}; read its "
-              f"{'newest complete ' if step is None else ''}checkpoint {got}",
-              file=sys.stderr, flush=True)
-    return LoadedPolicy(ppo.mode, state, config, got, Path(run_dir))
+def __getattr__(name: str):
+    if name not in _MOVED:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    warnings.warn(f"{__name__}.{name} moved to jaxloco.policy.{_MOVED[name]}; import it from "
+                  "there", DeprecationWarning, stacklevel=2)
+    return getattr(importlib.import_module("jaxloco.policy"), _MOVED[name])

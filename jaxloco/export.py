@@ -2,40 +2,22 @@
 
 The ONNX graph is the deterministic policy, ``ppo.mode``: the observation normaliser (running mean
 and variance of ``proprio``, clipped to ``+-obs_clip``) followed by the actor's encoder and MLP,
-returning the action mean. It takes the observation **raw**, as ``jaxloco.env`` lays it out, with a
-leading batch axis ``B`` (any size):
-
-=============  ==================  =========================================================
-input          shape               contents
-=============  ==================  =========================================================
-``proprio``    ``(B, 48)``         base lin vel (B_, x2), base ang vel (B_, x0.25), projected
-                                   gravity (B_), command (yaw frame, x(2, 2, 0.25)), joint
-                                   angles - default, joint velocities (x0.05), last action
-``scan_xyz``   ``(B, 17, 11, 3)``  m, yaw frame ``Y_``, relative to the base: the scan points'
-                                   xy and the terrain height minus the base height
-``footmap``    ``(B, 17, 11, 4)``  the foot position map, one channel per foot FR, FL, RR, RL
-=============  ==================  =========================================================
-
-and outputs ``action (B, 12)``; joint targets are ``default_joint_angles + action_scale *
-action``, tracked by ``tau = clip(kp (q_target - q) - kd qd, -limit, limit)`` at ``1 / sim_dt``
-Hz, the action held for ``substeps`` physics steps (50 Hz control). Every input is present for
-every encoder (an MLP policy ignores the foot map), so one robot-side program runs any of them.
+returning the action mean. Its inputs, outputs and files are the deployment format of
+``jaxloco.deployment`` (the observation's layout, ``policy.json``'s ``format``, the file names):
+this module writes it, ``jaxloco.play`` (numpy + mujoco + onnxruntime, no JAX) reads it, and
+both take it from there. This module never imports the player; the player imports this one only
+where it needs JAX (a world built for a terrain, the metadata of a checkpoint's policy).
 
 The JSON beside the graph (:func:`policy_metadata`) states that layout, the scales, the action
 scale and clip, the default joint angles, the PD gains and torque limits, the joint and actuator
 names in order, the control rate, the command mode, the foot map's and the legs' geometry and the
-scan grid: what ``jaxloco.play`` (numpy + mujoco + onnxruntime, no JAX) reads to run the policy,
-and what a robot-side program needs.
+scan grid: what the player reads to run the policy, and what a robot-side program needs.
 
 The export also carries the world a sim-to-sim check runs in (:func:`build_world_model`: the
 robot on a terrain strip as a plain ``MjModel``; ``flat_world.mjb`` for flat ground).
 
-The deployment side has two modules, and one direction between them: this one writes an export
-and defines its format (:data:`FORMAT`, :data:`PROPRIO_LAYOUT`, :data:`FLAT_WORLD`), and
-``jaxloco.play`` reads it (it imports this module, never the reverse). This module's top level
-imports no JAX (the player on a robot-side machine reads the format constants with numpy and
-mujoco alone); the functions that load a checkpoint, convert or build a world import JAX when
-called. The conversion uses ``jax2onnx`` (``pip install jaxloco[deploy]``).
+The policy is read by the one loader, ``jaxloco.policy.load_policy``; the conversion uses
+``jax2onnx`` (``pip install jaxloco[deploy]``).
 
 Example::
 
@@ -46,104 +28,45 @@ Example::
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
+import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import jax
 import numpy as np
 
-from jaxloco import _extras
+from jaxloco import _extras, deployment, robot
+from jaxloco import terrain as terrain_lib
+from jaxloco._moved import moved
+from jaxloco.config import TrainConfig
+from jaxloco.kinematics import A1_GEOMETRY, LEG_NAMES
+from jaxloco.observation import NUM_FEET, PROPRIO_DIM, SCAN_SHAPE
+from jaxloco.policy import load_policy
 
 with _extras.required_by("jaxloco.export", "deploy"):  # one line naming the extra if missing
     import mujoco
 
-if TYPE_CHECKING:
-    import jax
-
-    from jaxloco.config import TrainConfig
-    from jaxloco.observation import Observation
-
 __all__ = [
-    "FORMAT",
-    "INPUT_NAMES",
-    "OUTPUT_NAME",
-    "PROPRIO_LAYOUT",
-    "FLAT_WORLD",
-    "HOME_KEYFRAME",
-    "load_deterministic_policy",
     "policy_metadata",
     "to_onnx",
     "export_onnx",
     "build_world_model",
 ]
 
-FORMAT = "jaxloco-policy/1"
-"""The ``format`` entry of the JSON; bumped when its meaning changes."""
-
-INPUT_NAMES = ("proprio", "scan_xyz", "footmap")
-"""The ONNX graph's inputs, in order."""
-
-OUTPUT_NAME = "action"
-"""The ONNX graph's output."""
-
-PROPRIO_LAYOUT = (
-    ("base_lin_vel", 3, "B_ m/s x obs_scales.lin_vel"),
-    ("base_ang_vel", 3, "B_ rad/s x obs_scales.ang_vel"),
-    ("projected_gravity", 3, "B_ unit vector, R^T (0, 0, -1)"),
-    ("command", 3, "yaw frame (vx, vy, yaw rate) x obs_scales.command"),
-    ("joint_pos", 12, "rad, q - default_joint_angles, x obs_scales.dof_pos"),
-    ("joint_vel", 12, "rad/s x obs_scales.dof_vel"),
-    ("last_action", 12, "the previous action (clipped to +-action_clip)"),
-)
-"""``proprio``'s blocks in order: (name, length, meaning); 48 in all (joints FR, FL, RR, RL x
-(hip, thigh, calf))."""
-
-FLAT_WORLD = "flat_world.mjb"
-"""File name of the flat sim-to-sim world an export writes beside ``policy.onnx``."""
-
-HOME_KEYFRAME = "home"
-"""The keyframe of a world (``jaxloco.robot.build_model``'s) whose base position is the spawn
-point: :func:`build_world_model` writes it, ``jaxloco.play.load_world`` reads it."""
-
 _WORLD_LENGTH_M = 64.0
-
-
-def _obs_example() -> Observation:
-    import jax.numpy as jnp
-
-    from jaxloco.env import NUM_PRIVILEGED
-    from jaxloco.observation import NUM_FEET, PROPRIO_DIM, SCAN_SHAPE, Observation
-
-    return Observation(
-        proprio=jnp.zeros(PROPRIO_DIM),
-        scan_xyz=jnp.zeros((*SCAN_SHAPE, 3)),
-        footmap=jnp.zeros((*SCAN_SHAPE, NUM_FEET)),
-        privileged=jnp.zeros(NUM_PRIVILEGED),
-    )
 
 
 def load_deterministic_policy(
     run_dir: str | Path, step: int | None = None
 ) -> tuple[Callable[..., jax.Array], TrainConfig, int]:
-    """The deterministic policy of a run (or of an ``examples/export_policy.py`` directory).
-
-    Args:
-      run_dir: a directory with ``config.json`` and ``checkpoints/``.
-      step: checkpoint step (default the newest).
-
-    Returns:
-      ``(policy, config, step)``: ``policy(proprio (B, 48), scan_xyz (B, 17, 11, 3), footmap (B,
-      17, 11, 4)) -> (B, 12)`` actions, pure and jit-able (the normaliser and the parameters are
-      closed over; the critic's privileged inputs are fed zeros, the actor never reads them);
-      the run's ``TrainConfig``; the step loaded (all read by
-      :func:`jaxloco.checkpoint.load_policy`).
-    """
-    from jaxloco import checkpoint
-
-    loaded = checkpoint.load_policy(run_dir, step, obs_example=_obs_example())
-    return loaded.act, loaded.config, loaded.step
+    """Deprecated: ``jaxloco.policy.load_policy(run_dir, step)`` gives the :class:`Policy`, whose
+    ``act``, ``config`` and ``step`` this returns (``(policy, config, step)``)."""
+    warnings.warn("jaxloco.export.load_deterministic_policy moved to jaxloco.policy.load_policy "
+                  "(policy.act, policy.config, policy.step)", DeprecationWarning, stacklevel=2)
+    policy = load_policy(run_dir, step)
+    return policy.act, policy.config, policy.step
 
 
 def _floats(x) -> list[float]:
@@ -167,20 +90,13 @@ def policy_metadata(config: TrainConfig, source: dict | None = None) -> dict[str
       ``trunk_contact_grid`` (the base-contact test points), ``terrain_collision``,
       ``obs_clip``.
     """
-    from jaxloco import robot
-    from jaxloco.kinematics import A1_GEOMETRY, LEG_NAMES
-    from jaxloco.observation import NUM_FEET, PROPRIO_DIM, SCAN_SHAPE
-
     env = config.env
     rc, fm, s = env.robot, env.footmap, env.obs_scales
     xs, ys = (np.asarray(a, np.float64) for a in fm.axes())
-    layout, start = [], 0
-    for name, n, meaning in PROPRIO_LAYOUT:
-        layout.append({"name": name, "start": start, "stop": start + n, "meaning": meaning})
-        start += n
+    layout = deployment.proprio_layout()
     g = A1_GEOMETRY
     return {
-        "format": FORMAT,
+        "format": deployment.FORMAT,
         "source": dict(source or {}),
         "encoder": config.network.encoder,
         "inputs": {
@@ -196,7 +112,7 @@ def policy_metadata(config: TrainConfig, source: dict | None = None) -> dict[str
                 "RR, RL; feet from forward kinematics of the measured joint angles",
             },
         },
-        "output": {"name": OUTPUT_NAME, "shape": ["B", config.network.action_dim]},
+        "output": {"name": deployment.OUTPUT_NAME, "shape": ["B", config.network.action_dim]},
         "normalizer": "inside the graph: feed raw observations",
         "obs_scales": {
             "lin_vel": s.lin_vel, "ang_vel": s.ang_vel, "dof_pos": s.dof_pos,
@@ -246,17 +162,16 @@ def to_onnx(policy: Callable[..., jax.Array], path: str | Path, *, opset: int = 
 
     Args:
       policy: pure JAX function of ``(B, 48)``, ``(B, 17, 11, 3)``, ``(B, 17, 11, 4)`` float32
-        arrays (:func:`load_deterministic_policy`'s).
+        arrays (a checkpoint's ``jaxloco.policy.Policy.act``).
       path: the ``.onnx`` file to write.
       opset: ONNX opset.
 
     Returns:
       ``path`` as a ``Path``. The graph's batch axis is symbolic (``B``); inputs are named
-      :data:`INPUT_NAMES`, the output :data:`OUTPUT_NAME`.
+      ``jaxloco.deployment.INPUT_NAMES``, the output ``OUTPUT_NAME``.
     """
-    from jax2onnx import to_onnx as _convert
-
-    from jaxloco.observation import NUM_FEET, PROPRIO_DIM, SCAN_SHAPE
+    with _extras.required_by("jaxloco.export.to_onnx", "deploy"):
+        from jax2onnx import to_onnx as _convert
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -265,8 +180,8 @@ def to_onnx(policy: Callable[..., jax.Array], path: str | Path, *, opset: int = 
         [("B", PROPRIO_DIM), ("B", *SCAN_SHAPE, 3), ("B", *SCAN_SHAPE, NUM_FEET)],
         model_name="jaxloco_policy",
         opset=opset,
-        input_names=list(INPUT_NAMES),
-        output_names=[OUTPUT_NAME],
+        input_names=list(deployment.INPUT_NAMES),
+        output_names=[deployment.OUTPUT_NAME],
     )
     path.write_bytes(model.SerializeToString())
     return path
@@ -281,25 +196,26 @@ def export_onnx(
       run_dir: a training run directory (or an ``examples/export_policy.py`` one).
       out_dir: the directory to write into (created).
       step: checkpoint step (default the newest).
-      world: also write :data:`FLAT_WORLD`, the run's robot on a flat heightfield strip
-        (:func:`build_world_model`), so that ``jaxloco.play`` on flat ground needs no JAX.
+      world: also write ``jaxloco.deployment.FLAT_WORLD``, the run's robot on a flat
+        heightfield strip (:func:`build_world_model`), so that ``jaxloco.play`` on flat ground
+        needs no JAX.
 
     Returns:
       ``{"onnx": ..., "json": ...}`` (and ``"world"``) paths written.
     """
-    import jax
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    policy, config, got = load_deterministic_policy(run_dir, step)
-    written = {"onnx": to_onnx(jax.jit(policy), out / "policy.onnx")}
-    meta = policy_metadata(config, {"run": str(run_dir), "step": int(got)})
-    (out / "policy.json").write_text(json.dumps(meta, indent=1) + "\n")
-    written["json"] = out / "policy.json"
+    policy = load_policy(run_dir, step)
+    if policy.backend != "jax":
+        raise ValueError(f"export_onnx: argument 'run_dir' is {str(run_dir)!r}, an export already; "
+                         "expected a run or policy directory (config.json and checkpoints/)")
+    written = {"onnx": to_onnx(policy.act, out / deployment.ONNX_FILE)}  # act is jitted
+    meta = policy_metadata(policy.config, {"run": str(run_dir), "step": int(policy.step)})
+    written["json"] = deployment.write_metadata(meta, out)
     if world:
         model = build_world_model(meta, "flat", 0)[0]
-        mujoco.mj_saveModel(model, str(out / FLAT_WORLD), None)
-        written["world"] = out / FLAT_WORLD
+        mujoco.mj_saveModel(model, str(out / deployment.FLAT_WORLD), None)
+        written["world"] = out / deployment.FLAT_WORLD
     return written
 
 
@@ -336,11 +252,6 @@ def build_world_model(
     Raises:
       ValueError: an unknown terrain or a level outside 0..9.
     """
-    import jax
-
-    from jaxloco import robot
-    from jaxloco import terrain as terrain_lib
-
     cfg = terrain_lib.EVALUATION
     if terrain == "flat":  # flat ground as the FLAT preset trains on it (its 5 cm cells)
         cfg = dataclasses.replace(cfg, horizontal_scale=terrain_lib.FLAT.horizontal_scale)
@@ -365,6 +276,12 @@ def build_world_model(
                               timestep=meta["sim_dt"])
     model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
     spawn = np.asarray(grid.tile_origins[0, 0], np.float64)
-    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOME_KEYFRAME)
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, deployment.HOME_KEYFRAME)
     model.key_qpos[key, 0:3] = spawn + np.array([0.0, 0.0, meta["start_height"]])
     return model, spawn
+
+
+# The deployment format is jaxloco.deployment's (JAX-free, read by the player); the old paths warn.
+__getattr__ = moved(__name__, dict.fromkeys(
+    ("FORMAT", "INPUT_NAMES", "OUTPUT_NAME", "PROPRIO_LAYOUT", "FLAT_WORLD", "HOME_KEYFRAME"),
+    "jaxloco.deployment"))

@@ -25,13 +25,13 @@ LAYERS: dict[str, tuple[str, ...]] = {
                    "normalization", "observation", "rewards", "randomization", "terrain",
                    "_terrain_generators", "_terrain_grid", "_terrain_sampling",
                    "_terrain_mujoco"),
-    "configs": ("config",),
+    "configs": ("config", "deployment"),
     "learning": ("networks", "ppo", "learner"),
     "environment": ("robots", "robot", "env"),
     "interop": ("interop",),
-    "running": ("cli", "rundir", "checkpoint", "training"),
-    "evaluation": ("evaluation",),
+    "running": ("cli", "rundir", "checkpoint", "training", "policy", "_policy_restore"),
     "deploy": ("export", "play"),
+    "evaluation": ("evaluation",),
     "scripts": ("scripts",),
 }
 LAYER = {name: layer for layer, names in LAYERS.items() for name in names}
@@ -159,8 +159,8 @@ def test_the_graph_is_read(edges):
     # the reader sees what is there: lazy imports, packages and their rooms
     assert (ROOT / "jaxloco" / "env.py").exists()
     assert "jaxloco.config" in {dst for _, dst in edges["jaxloco.env"]}
-    assert "jaxloco.export" in {dst for _, dst in edges["jaxloco.play._world"]}
-    assert "jaxloco.learner" in {dst for _, dst in edges["jaxloco.checkpoint"]}  # a lazy one
+    assert "jaxloco.export" in {dst for _, dst in edges["jaxloco.play._world"]}  # a lazy one
+    assert "jaxloco._policy_restore" in {dst for _, dst in edges["jaxloco.policy"]}  # lazy too
     assert "jaxloco.evaluation._setup" in {dst for _, dst in edges["jaxloco.evaluation"]}
 
 

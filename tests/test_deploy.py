@@ -18,10 +18,10 @@ pytest.importorskip("onnxruntime")
 pytest.importorskip("jax2onnx")
 
 from jaxloco import config as config_lib  # noqa: E402
-from jaxloco import export, play  # noqa: E402
+from jaxloco import deployment, export, play  # noqa: E402
 from jaxloco import terrain as terrain_lib  # noqa: E402
 from jaxloco.env import LocomotionEnv  # noqa: E402
-from jaxloco.play._policy import _onnx_policy  # noqa: E402
+from jaxloco.policy import Policy, load_policy  # noqa: E402
 from jaxloco.randomization import NO_RANDOMIZATION  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,7 +37,7 @@ def flat_export(tmp_path_factory) -> Path:
     return out
 
 
-def _walk_observations(meta: dict, policy: play.Policy, steps: int = 30):
+def _walk_observations(meta: dict, policy: Policy, steps: int = 30):
     """Observations of a robot walking on flat ground in C MuJoCo: ``(steps, ...)`` each."""
     model, spawn = export.build_world_model(meta, "flat", 0, length_m=8.0)
     spec = play.PolicySpec.from_metadata(meta)
@@ -63,11 +63,15 @@ def _random_observations(n: int, seed: int = 0):
 
 @pytest.mark.parametrize("run", [FLAT, ATTENTION], ids=["mlp", "footmap_attention"])
 def test_onnx_equals_jax_policy(run, tmp_path):
-    fn, config, _ = export.load_deterministic_policy(run)
-    jax_policy = jax.jit(fn)
-    onnx_policy = _onnx_policy(export.to_onnx(jax_policy, tmp_path / "policy.onnx"))
+    loaded = load_policy(run)
+    jax_policy = loaded.act  # jitted
+    meta = export.policy_metadata(loaded.config)
+    export.to_onnx(jax_policy, tmp_path / "policy.onnx")
+    deployment.write_metadata(meta, tmp_path)
+    onnx_policy = load_policy(tmp_path / "policy.onnx")
+    assert (onnx_policy.backend, onnx_policy.apply, onnx_policy.meta) == ("onnx", None, meta)
     # real observations: the ONNX policy walking in C MuJoCo; random ones beside them
-    real = _walk_observations(export.policy_metadata(config), onnx_policy, steps=30)
+    real = _walk_observations(meta, onnx_policy, steps=30)
     both = [np.concatenate(x) for x in zip(_random_observations(30), real, strict=True)]
     want = np.asarray(jax_policy(*both))  # one batch: one compilation
     got = onnx_policy.act(*both)
@@ -274,9 +278,9 @@ def test_bad_policy_path_names_the_argument(tmp_path):
 
 
 def test_sim2sim_grid_writes_one_row_per_cell(tmp_path, monkeypatch, capsys):
-    """``examples/sim2sim.py --terrains ... --levels ...`` runs one ``play.compare_grid`` for the
-    whole grid and writes a table and one CSV row per cell (the simulation is faked here; the
-    engines are checked above)."""
+    """``examples/sim2sim.py --terrains ... --levels ...`` runs one ``evaluation.compare_grid``
+    for the whole grid and writes a table and one CSV row per cell (the simulation is faked here;
+    the engines are checked above)."""
     import csv
     import importlib.util
 
@@ -303,7 +307,7 @@ def test_sim2sim_grid_writes_one_row_per_cell(tmp_path, monkeypatch, capsys):
                 rows.append(row)
         return rows
 
-    monkeypatch.setattr(example.play, "compare_grid", fake_grid)
+    monkeypatch.setattr(example.evaluation, "compare_grid", fake_grid)
     out = tmp_path / "grid.csv"
     assert example.main(["run", "--terrains", "stairs_up", "stones", "--levels", "0", "9",
                          "--num-robots", "8", "--seed", "2", "--csv", str(out)]) == 0

@@ -18,6 +18,7 @@ from jaxloco import evaluation as ev
 from jaxloco.env import EnvConfig
 from jaxloco.evaluation import _policies, _protocol
 from jaxloco.observation import PROPRIO_SLICES
+from jaxloco.policy import load_policy
 from jaxloco.randomization import NO_RANDOMIZATION
 
 SMALL = ev.EvalConfig(terrains=("smooth",), levels=(0,), num_robots=4, duration_s=2.0,
@@ -422,8 +423,12 @@ def test_a_policy_loads_without_an_observation_from_its_recorded_spec():
     run = Path(__file__).resolve().parents[1] / "policies" / "paper-mlp"
     step = checkpoint.checkpoint_steps(run)[-1]
     obs = checkpoint.observation_example(checkpoint.read_meta(run, step)["observation"])
-    alone, given = ev.load_policy(run), ev.load_policy(run, obs)
+    alone, given = load_policy(run), load_policy(run, obs_example=obs)
     assert alone.name == given.name == "paper-mlp"
+    assert alone.backend == "jax" and alone.config.network.encoder == "mlp"
+    with pytest.warns(DeprecationWarning, match="jaxloco.policy.load_policy"):
+        old = ev.load_policy(run, obs)  # the old path still works
+    assert old.step == alone.step
     for a, b in zip(jax.tree.leaves(alone.params), jax.tree.leaves(given.params), strict=True):
         np.testing.assert_array_equal(a, b)
     action = jax.jit(alone.apply)(alone.params, jax.tree.map(lambda x: x[None], obs))

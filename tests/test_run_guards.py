@@ -22,6 +22,7 @@ import pytest
 from test_training import ToyEnv, toy_config
 
 from jaxloco import checkpoint, rundir, training
+from jaxloco.policy import load_policy
 from jaxloco.scripts import train as train_script
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -126,14 +127,14 @@ def test_loading_a_run_being_trained_reads_its_newest_complete_checkpoint_and_sa
     partial.mkdir()
     holder = _Holder(run)
     try:
-        policy = checkpoint.load_policy(run)
+        policy = load_policy(run)
     finally:
         holder.stop()
     assert policy.step == 4
     err = capsys.readouterr().err
     assert f"being trained now by pid {holder.pid}" in err
     assert "read its newest complete checkpoint 4" in err
-    checkpoint.load_policy(run)  # nobody trains it now: nothing said
+    load_policy(run)  # nobody trains it now: nothing said
     assert "being trained" not in capsys.readouterr().err
 
 

@@ -22,6 +22,7 @@ import pytest
 
 from jaxloco import _extras, checkpoint
 from jaxloco import scripts as scripts_lib
+from jaxloco.policy import load_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
@@ -120,7 +121,7 @@ def test_export_writes_a_policy_directory_that_loads(tmp_path, monkeypatch, caps
     assert capsys.readouterr().out.strip() == f"exported policies/paper-mlp step 111 -> {out}"
     assert {"config.json", "metrics.jsonl", "checkpoints"} <= {p.name for p in out.iterdir()}
     assert checkpoint.checkpoint_steps(out) == [111]
-    policy = checkpoint.load_policy(out)
+    policy = load_policy(out)
     assert policy.step == 111 and policy.config.network.encoder == "mlp"
 
 

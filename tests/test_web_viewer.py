@@ -40,6 +40,7 @@ from jaxloco.play._web import (  # noqa: E402
     terrain_mesh,
     terrain_patches,
 )
+from jaxloco.policy import Policy  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FLAT = ROOT / "policies" / "flat-mlp"
@@ -195,7 +196,7 @@ def test_an_error_in_the_stepping_thread_pauses_and_says_so(viewer, capsys):
     def broken(*_):
         raise RuntimeError("the policy broke")
 
-    viewer.player.sim.policy = play.Policy("broken", broken, None, "constant")
+    viewer.player.sim.policy = Policy("broken", act=broken, backend="constant")
     viewer.start()
     t0 = time.perf_counter()
     while viewer._thread.is_alive() and time.perf_counter() - t0 < 10:

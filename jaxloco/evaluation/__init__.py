@@ -29,12 +29,17 @@ ranges are set to that point); robots of the velocity sweep get their own ``v`` 
 ``EnvState.W_command`` and into the command entries of the first observation
 (:func:`set_commands`), since ``LocomotionEnv.reset_at`` takes no command.
 
+Policies: every one a ``jaxloco.policy.Policy``; a run's comes from the one loader,
+``jaxloco.policy.load_policy`` (``evaluate_policy(lambda obs: load_policy(run,
+obs_example=obs), ...)`` loads it with an observation of the evaluation's environment).
+
 The package's rooms, each one concept: ``_setup`` (:class:`EvalConfig`, the evaluation
-environment and grid, the robots and their commands), ``_policies`` (:class:`Policy`, constant
-policies, :func:`load_policy`), ``_protocol`` (the masked rollout, :func:`run_robots`,
-:func:`summarize`, :func:`evaluate_policy`), ``_diagnostics`` (:func:`direction_sweep`,
-:func:`heading_response`, :func:`reward_breakdown`), ``_report`` (CSV, Markdown tables, the
-success figure) and ``_render`` (:func:`render_gif`). Every public name is imported from here.
+environment, the robots and their commands), ``_policies`` (constant policies), ``_protocol``
+(the masked rollout, :func:`run_robots`, :func:`summarize`, :func:`evaluate_policy`),
+``_diagnostics`` (:func:`direction_sweep`, :func:`heading_response`, :func:`reward_breakdown`),
+``_report`` (CSV, Markdown tables, the success figure), ``_render`` (:func:`render_gif`) and
+``_sim2sim`` (:func:`compare_with_mjx`, :func:`compare_grid`: the same robots in MJX and in the
+player's C MuJoCo). Every public name is imported from here.
 
 Example::
 
@@ -53,7 +58,8 @@ from jaxloco.evaluation._diagnostics import (
     heading_response,
     reward_breakdown,
 )
-from jaxloco.evaluation._policies import DUMMY_ACTIONS, Policy, constant_policy, load_policy
+from jaxloco.evaluation._policies import DUMMY_ACTIONS, constant_policy
+from jaxloco.evaluation._policies import load_policy as load_policy  # deprecated: it warns
 from jaxloco.evaluation._protocol import (
     RobotOutcome,
     evaluate_policy,
@@ -78,16 +84,15 @@ from jaxloco.evaluation._setup import (
     make_tasks,
     set_commands,
 )
+from jaxloco.evaluation._sim2sim import compare_grid, compare_with_mjx
 
 __all__ = [
     "EvalConfig",
-    "Policy",
     "RobotOutcome",
     "Task",
     "CSV_COLUMNS",
     "DUMMY_ACTIONS",
     "constant_policy",
-    "load_policy",
     "eval_env_config",
     "make_tasks",
     "make_eval_env",
@@ -107,7 +112,10 @@ __all__ = [
     "markdown_tables",
     "plot_results",
     "render_gif",
+    "compare_with_mjx",
+    "compare_grid",
 ]
 
-# The evaluation grid is a terrain function (jaxloco.terrain); the old path warns.
-__getattr__ = moved(__name__, {"build_eval_grid": "jaxloco.terrain"})
+# The evaluation grid is a terrain function (jaxloco.terrain), the policy type jaxloco.policy's;
+# the old paths warn.
+__getattr__ = moved(__name__, {"build_eval_grid": "jaxloco.terrain", "Policy": "jaxloco.policy"})

@@ -1,35 +1,23 @@
-"""The policies an evaluation runs: :class:`Policy` (a pure ``apply`` and its parameters), constant
-ones, and a run's, read by the one loader (``jaxloco.checkpoint.load_policy``)."""
+"""The policies an evaluation runs: every one a :class:`jaxloco.policy.Policy` (a pure ``apply``
+and its parameters), constant ones made here, a run's read by the one loader
+(``jaxloco.policy.load_policy``)."""
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxloco import checkpoint
+from jaxloco import policy as policy_lib
 from jaxloco.env import LocomotionEnv
+from jaxloco.policy import Policy
 
-__all__ = ["Policy", "DUMMY_ACTIONS", "constant_policy", "load_policy"]
-
-
-class Policy(NamedTuple):
-    """A deterministic policy: ``apply(params, obs) -> (..., 12)`` actions for batched obs.
-
-    Attributes:
-      name: the method's name in tables and plots.
-      apply: pure, jit-able; the same function object for two policies lets them share one
-        compiled rollout.
-      params: its parameters (a pytree; a :class:`~jaxloco.ppo.TrainState` for trained ones).
-    """
-
-    name: str
-    apply: Callable[[Any, Any], jnp.ndarray]
-    params: Any
+__all__ = ["DUMMY_ACTIONS", "constant_policy"]
 
 
 def _constant_apply(action: jnp.ndarray, obs) -> jnp.ndarray:
@@ -53,7 +41,8 @@ def constant_policy(name: str, action: Sequence[float] | None = None) -> Policy:
       action: ``(12,)`` the action to output (``q_target = q_default + 0.25 * action``, rad).
 
     Returns:
-      A :class:`Policy` whose ``apply`` broadcasts the action over the observation's batch axes.
+      A :class:`~jaxloco.policy.Policy` (backend ``"constant"``) whose ``apply`` broadcasts the
+      action over the observation's batch axes, and whose ``act`` does so in numpy.
 
     Raises:
       ValueError: an unknown name without an action.
@@ -63,28 +52,21 @@ def constant_policy(name: str, action: Sequence[float] | None = None) -> Policy:
             raise ValueError(f"constant_policy: unknown policy {name!r}; known: "
                              f"{sorted(DUMMY_ACTIONS)}")
         action = DUMMY_ACTIONS[name]
-    return Policy(name, _constant_apply, jnp.asarray(action, jnp.float32))
+    host = np.asarray(action, np.float32)
+
+    def act(proprio, scan_xyz, footmap):
+        return np.broadcast_to(host, (*np.shape(proprio)[:-1], host.shape[-1])).copy()
+
+    return Policy(name, _constant_apply, jnp.asarray(action, jnp.float32), act, "constant")
 
 
 def load_policy(run_dir: str | Path, obs_example=None, step: int | None = None,
                 name: str | None = None) -> Policy:
-    """The deterministic policy (``ppo.mode``) of a training run's checkpoint, read by the one
-    loader, :func:`jaxloco.checkpoint.load_policy`.
-
-    Args:
-      run_dir: a ``jaxloco.training.train`` run directory (``config.json``, ``checkpoints/``)
-        or a policy directory (``jaxloco.checkpoint.save_policy``).
-      obs_example: one observation, which fixes the parameter shapes (default: the observation
-        spec the checkpoint records; checkpoints written before it did need one).
-      step: checkpoint step (default the newest).
-      name: method name (default ``<run dir name>`` or ``<name>@<step>`` when ``step`` is given).
-
-    Returns:
-      The :class:`Policy`.
-    """
-    loaded = checkpoint.load_policy(run_dir, step, obs_example=obs_example)
-    name = name or (Path(run_dir).name + (f"@{loaded.step}" if step is not None else ""))
-    return Policy(name, loaded.apply, loaded.params)
+    """Deprecated: ``jaxloco.policy.load_policy(run_dir, step, obs_example=..., name=...)``, the
+    one loader, which this calls."""
+    warnings.warn("jaxloco.evaluation.load_policy moved to jaxloco.policy.load_policy(path, step, "
+                  "*, obs_example, name)", DeprecationWarning, stacklevel=2)
+    return policy_lib.load_policy(run_dir, step, obs_example=obs_example, name=name)
 
 
 @jax.jit
@@ -93,7 +75,12 @@ def _reset_one(env: LocomotionEnv, key: jax.Array):
 
 
 def _resolve(policy: Policy | Callable[[Any], Policy], env) -> Policy:
-    """A :class:`Policy`, loading it with an observation of ``env`` if it is a loader."""
-    if isinstance(policy, Policy):
-        return policy
-    return policy(_reset_one(env, jax.random.PRNGKey(0)).obs)
+    """A :class:`~jaxloco.policy.Policy` with an ``apply``, loading it with an observation of
+    ``env`` if it is a loader ``obs_example -> Policy``."""
+    if not isinstance(policy, Policy):
+        policy = policy(_reset_one(env, jax.random.PRNGKey(0)).obs)
+    if policy.apply is None:
+        raise ValueError(f"the evaluation runs a policy's JAX apply; policy {policy.name!r} "
+                         f"({policy.backend}, {policy.directory}) has none: evaluate the run or "
+                         "policy directory it was exported from")
+    return policy

@@ -1,10 +1,12 @@
 """Run a policy in plain MuJoCo (the C engine): sim-to-sim, the viewer, headless checks.
 
 Nothing here imports JAX at module level: with an exported policy (``policy.onnx`` + ``policy.json``
-from ``jaxloco.export``, whose format this package reads; it imports ``jaxloco.export``, never the
-reverse) a run needs numpy, mujoco and onnxruntime only. A training run directory
-is run through JAX (the checkpoint), and terrains other than flat are generated with
-``jaxloco.terrain`` (JAX, once, before the run); the physics and the observation are the same.
+from ``jaxloco.export``, in the format of ``jaxloco.deployment``, which this package reads) a run
+needs numpy, mujoco and onnxruntime only. Every policy is a :class:`jaxloco.policy.Policy`, read
+by the one loader, ``jaxloco.policy.load_policy``: a training run directory is run through JAX
+(the checkpoint), and terrains other than flat are generated with ``jaxloco.export`` (JAX, once,
+before the run); the physics and the observation are the same. The comparison with MJX is the
+evaluation's (``jaxloco.evaluation.compare_with_mjx``, ``compare_grid``).
 
 One control step, as ``jaxloco.env`` does it in MJX:
 
@@ -34,9 +36,9 @@ steps in float32. The observation and the fall test are the environment's. No do
 randomization, noise or action delay (the evaluation's robot).
 
 The package's rooms: ``_spec`` (:class:`PolicySpec`, the numbers of ``policy.json``), ``_policy``
-(ONNX, a run, zeros), ``_world`` (the world and its ids), ``_observe`` (the numpy observation),
-``_run`` (the PD law, falls, :class:`Simulation`, headless, viewer, video), ``_sim2sim``
-(:func:`compare_with_mjx`, :func:`compare_grid`), ``_web`` (the browser viewer: :class:`Player`,
+(a policy and its ``policy.json``, zeros), ``_world`` (the world and its ids), ``_observe`` (the
+numpy observation), ``_run`` (the PD law, falls, :class:`Simulation`, headless, viewer, video),
+``_web`` (the browser viewer: :class:`Player`,
 :class:`WebViewer`, :func:`run_web`; needs the ``viewer`` extra, viser, imported only when a
 viewer is made).
 
@@ -59,7 +61,7 @@ from jaxloco.play._observe import (
     terrain_heights,
     yaw_of,
 )
-from jaxloco.play._policy import Policy, load_policy, zero_policy
+from jaxloco.play._policy import load_policy, zero_policy
 from jaxloco.play._run import (
     Simulation,
     fall_state,
@@ -71,14 +73,12 @@ from jaxloco.play._run import (
     trunk_test_points,
     write_video,
 )
-from jaxloco.play._sim2sim import compare_grid, compare_with_mjx
 from jaxloco.play._spec import PolicySpec
 from jaxloco.play._web import Player, SceneFrame, WebViewer, run_web, scene_frame
 from jaxloco.play._world import WorldIndex, load_world, player_model, world_index
 
 __all__ = [
     "PolicySpec",
-    "Policy",
     "WorldIndex",
     "load_policy",
     "zero_policy",
@@ -100,14 +100,16 @@ __all__ = [
     "run_headless",
     "run_viewer",
     "write_video",
-    "compare_with_mjx",
     "Player",
     "SceneFrame",
     "scene_frame",
     "WebViewer",
     "run_web",
-    "compare_grid",
 ]
 
-# The world an export carries is the export's (jaxloco.export); the old paths warn.
-__getattr__ = moved(__name__, dict.fromkeys(("FLAT_WORLD", "build_world_model"), "jaxloco.export"))
+# The world an export carries is the export's (jaxloco.export), the policy type jaxloco.policy's,
+# the comparison with MJX the evaluation's; the old paths warn.
+__getattr__ = moved(__name__, {
+    "FLAT_WORLD": "jaxloco.deployment", "build_world_model": "jaxloco.export",
+    "Policy": "jaxloco.policy", "compare_with_mjx": "jaxloco.evaluation",
+    "compare_grid": "jaxloco.evaluation"})

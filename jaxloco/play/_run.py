@@ -13,9 +13,9 @@ import mujoco
 import numpy as np
 
 from jaxloco.play._observe import observe, terrain_heights, yaw_of
-from jaxloco.play._policy import Policy
 from jaxloco.play._spec import PolicySpec
 from jaxloco.play._world import WorldIndex, player_model, world_index
+from jaxloco.policy import Policy
 
 __all__ = ["pd_torque", "trunk_test_points", "fall_state", "leg_touch", "reset_data", "Simulation",
            "run_headless", "run_viewer", "write_video"]

@@ -6,14 +6,15 @@ import dataclasses
 
 import numpy as np
 
-from jaxloco import export
+from jaxloco import deployment
 
 __all__ = ["PolicySpec"]
 
 
 @dataclasses.dataclass(frozen=True)
 class PolicySpec:
-    """The numbers of ``policy.json`` as arrays (see ``jaxloco.export.policy_metadata``).
+    """The numbers of ``policy.json`` as arrays (the format of ``jaxloco.deployment``; the keys:
+    ``jaxloco.export.policy_metadata``).
 
     Attributes:
       q_default: ``(12,)`` rad, default joint angles (FR, FL, RR, RL x hip, thigh, calf).
@@ -84,13 +85,9 @@ class PolicySpec:
           The :class:`PolicySpec`.
 
         Raises:
-          ValueError: ``meta`` is not a :data:`jaxloco.export.FORMAT` dict.
+          ValueError: ``meta`` is not a :data:`jaxloco.deployment.FORMAT` dict.
         """
-        if meta.get("format") != export.FORMAT:
-            raise ValueError(
-                f"PolicySpec: argument 'meta' has format {meta.get('format')!r}; expected "
-                f"{export.FORMAT!r} (a policy.json from jaxloco.export)"
-            )
+        deployment.check_metadata(meta, "PolicySpec")
         s, c, g, fm = meta["obs_scales"], meta["command"], meta["leg_geometry"], meta["footmap"]
         f32 = lambda x: np.asarray(x, np.float64)  # noqa: E731
         return cls(

@@ -30,10 +30,10 @@ import mujoco
 import numpy as np
 
 from jaxloco.play._observe import quat_to_matrix, yaw_of
-from jaxloco.play._policy import Policy
 from jaxloco.play._run import Simulation, reset_data
 from jaxloco.play._spec import PolicySpec
 from jaxloco.play._world import load_world, world_index
+from jaxloco.policy import Policy
 
 __all__ = ["Player", "SceneFrame", "scene_frame", "terrain_mesh", "terrain_patches", "WebViewer",
            "run_web"]

@@ -10,7 +10,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from jaxloco import export
+from jaxloco import deployment
 from jaxloco.play._spec import PolicySpec
 
 __all__ = ["load_world", "player_model", "WorldIndex", "world_index"]
@@ -33,12 +33,15 @@ def load_world(
     Returns:
       ``(model, W_spawn (3,))`` as :func:`jaxloco.export.build_world_model`.
     """
-    saved = None if directory is None else Path(directory) / export.FLAT_WORLD
+    saved = None if directory is None else Path(directory) / deployment.FLAT_WORLD
     if terrain == "flat" and saved is not None and saved.exists():
         model = mujoco.MjModel.from_binary_path(str(saved))
-        key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, export.HOME_KEYFRAME)
+        key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, deployment.HOME_KEYFRAME)
         spawn = model.key_qpos[key, 0:3] - np.array([0.0, 0.0, meta["start_height"]])
         return model, spawn
+    # the JAX side (the terrain generators), only for a world the export does not carry
+    from jaxloco import export
+
     length = {} if length_m is None else {"length_m": length_m}
     return export.build_world_model(meta, terrain, level, **length)
 

@@ -32,6 +32,7 @@ from jaxloco import checkpoint, robot, terrain
 from jaxloco import config as config_lib
 from jaxloco import evaluation as ev
 from jaxloco.config import EnvConfig
+from jaxloco.policy import load_policy
 
 __all__ = ["main"]
 
@@ -189,7 +190,7 @@ def _main(args) -> int:
         name = next(names, None)
 
         def loader(obs, run=run, step=step, name=name):
-            return ev.load_policy(run, obs, step=step, name=name)
+            return load_policy(run, step, obs_example=obs, name=name)
 
         result = ev.evaluate_policy(loader, base, cfg, progress=True)
         rows += result

@@ -26,6 +26,15 @@ import shutil
 import sys
 from pathlib import Path
 
+import jax.numpy as jnp
+
+from jaxloco import checkpoint
+from jaxloco import config as config_lib
+from jaxloco import export as export_lib
+from jaxloco.env import NUM_PRIVILEGED
+from jaxloco.observation import NUM_FEET, PROPRIO_DIM, SCAN_SHAPE, Observation
+from jaxloco.policy import load_policy
+
 __all__ = ["export", "main"]
 
 
@@ -44,20 +53,14 @@ def export(run_dir: str | Path, out_dir: str | Path, step: int | None = None) ->
       jaxloco.config.ConfigError: ``config.json`` is missing or invalid.
       jaxloco.checkpoint.CheckpointError: no usable checkpoint (or not ``step``).
     """
-    import jax.numpy as jnp
-
-    from jaxloco import checkpoint
-    from jaxloco.env import NUM_PRIVILEGED
-    from jaxloco.observation import PROPRIO_DIM, SCAN_SHAPE, Observation
-
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     obs = Observation(
         proprio=jnp.zeros(PROPRIO_DIM),
         scan_xyz=jnp.zeros((*SCAN_SHAPE, 3)),
-        footmap=jnp.zeros((*SCAN_SHAPE, 4)),
+        footmap=jnp.zeros((*SCAN_SHAPE, NUM_FEET)),
         privileged=jnp.zeros(NUM_PRIVILEGED),
     )
-    policy = checkpoint.load_policy(run_dir, step, obs_example=obs)  # the one loader
+    policy = load_policy(run_dir, step, obs_example=obs)  # the one loader
     state, got = policy.params, policy.step
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("config.json", "metrics.jsonl", "learning_curve.png"):
@@ -98,16 +101,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.no_checkpoint and not args.onnx:
         print("error: --no-checkpoint without --onnx writes nothing", file=sys.stderr)
         return 2
-    from jaxloco import checkpoint
-    from jaxloco import config as config_lib
-
     try:
         if not args.no_checkpoint:
             step = export(args.run_dir, args.out_dir, args.step)
             print(f"exported {args.run_dir} step {step} -> {args.out_dir}")
         if args.onnx:
-            from jaxloco import export as export_lib
-
             for kind, path in export_lib.export_onnx(args.run_dir, args.out_dir,
                                                      args.step).items():
                 print(f"wrote {kind}: {path}")

@@ -32,6 +32,7 @@ import sys
 from pathlib import Path
 
 from jaxloco import play
+from jaxloco.policy import Policy
 
 __all__ = ["main"]
 
@@ -123,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _web(args: argparse.Namespace, policy: play.Policy, meta: dict) -> int:
+def _web(args: argparse.Namespace, policy: Policy, meta: dict) -> int:
     """``--web``: serve the browser viewer until Ctrl-C."""
     try:
         play.run_web(policy, meta, args.terrain, args.level, args.command or (0.0, 0.0, 0.0),

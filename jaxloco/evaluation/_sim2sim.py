@@ -1,5 +1,6 @@
 """Sim-to-sim: one policy's success on the same robots in MJX (the evaluation protocol) and in C
-MuJoCo (:class:`~jaxloco.play.Simulation`), on one tile or a grid of terrains x levels (JAX)."""
+MuJoCo (the player's :class:`~jaxloco.play.Simulation`), on one tile or a grid of terrains x
+levels."""
 
 from __future__ import annotations
 
@@ -8,11 +9,15 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from jaxloco.play._policy import Policy, load_policy
-from jaxloco.play._run import Simulation
-from jaxloco.play._spec import PolicySpec
+from jaxloco import export, play
+from jaxloco.config import load_config
+from jaxloco.evaluation._protocol import make_rollout, run_robots
+from jaxloco.evaluation._setup import EvalConfig, make_eval_env, set_commands
+from jaxloco.policy import Policy, load_policy
 
 __all__ = ["compare_with_mjx", "compare_grid"]
 
@@ -33,11 +38,11 @@ def compare_grid(
 ) -> list[dict[str, Any]]:
     """:func:`compare_with_mjx` on every ``(terrain, level)`` of ``terrains x levels`` at once.
 
-    MJX runs every cell's robots in one evaluation environment (``jaxloco.evaluation``: one grid
+    MJX runs every cell's robots in one evaluation environment (:func:`make_eval_env`: one grid
     column per cell, one compiled rollout for all of them); C MuJoCo then runs each cell's robots
     in that environment's ``MjModel``, from the states MJX spawned them in. Robot ``i`` of the
     whole grid (cells in ``terrains x levels`` order, ``num_robots`` each) has the key
-    ``fold_in(PRNGKey(seed), i)``, as in ``jaxloco.evaluation.run_robots``.
+    ``fold_in(PRNGKey(seed), i)``, as in :func:`run_robots`.
 
     Args:
       run_dir, c_policy: as :func:`compare_with_mjx`.
@@ -52,25 +57,18 @@ def compare_grid(
       One :func:`compare_with_mjx` dict per cell, in ``terrains x levels`` order; ``mjx.wall_s``
       is the MJX time of the whole grid (with compilation).
     """
-    import jax
-    import jax.numpy as jnp
-
-    from jaxloco import evaluation as ev
-    from jaxloco import export
-    from jaxloco.config import load_config
-
     config = load_config(run_dir)
-    cfg = ev.EvalConfig(terrains=tuple(terrains), levels=tuple(levels), num_robots=num_robots,
+    cfg = EvalConfig(terrains=tuple(terrains), levels=tuple(levels), num_robots=num_robots,
                         duration_s=duration_s, velocity=velocity, sweep_terrain=None,
                         batch_size=min(4096, num_robots * len(terrains) * len(levels)),
                         seed=seed, success_distance=success_distance)
-    env, task = ev.make_eval_env(config.env, cfg)
+    env, task = make_eval_env(config.env, cfg)
     steps = env.config.max_episode_steps
-    policy = ev.load_policy(run_dir, jax.jit(env.reset)(jax.random.PRNGKey(0)).obs)
+    policy = load_policy(run_dir, obs_example=jax.jit(env.reset)(jax.random.PRNGKey(0)).obs)
 
     t0 = time.perf_counter()
-    rollout = ev.make_rollout(env, policy.apply, steps)
-    out = ev.run_robots(rollout, policy.params, task, cfg.batch_size, seed)
+    rollout = make_rollout(env, policy.apply, steps)
+    out = run_robots(rollout, policy.params, task, cfg.batch_size, seed)
     mjx_wall = time.perf_counter() - t0
     mjx_ok = ~out.terminated & ~out.base_contact & (out.distance > success_distance)
 
@@ -79,20 +77,17 @@ def compare_grid(
         jnp.arange(task.column.shape[0]))
     col = jnp.asarray(task.column)
     state = jax.jit(jax.vmap(env.reset_at))(keys, col, jnp.zeros_like(col))
-    state = ev.set_commands(env, state, jnp.asarray(task.velocity))
+    state = set_commands(env, state, jnp.asarray(task.velocity))
     qpos0 = np.asarray(state.data.qpos, np.float64)
     W_cmd = np.asarray(state.W_command, np.float64)
 
-    if c_policy is None:
-        c_policy, meta = load_policy(run_dir)
-    else:
-        meta = export.policy_metadata(config)
-    spec = PolicySpec.from_metadata(meta)
+    c_policy = policy if c_policy is None else c_policy  # the run's, through JAX, by default
+    spec = play.PolicySpec.from_metadata(export.policy_metadata(config))
     rows = []
     for g, (terrain, level, v) in enumerate(task.groups):
         robots = task.group == g
         t0 = time.perf_counter()
-        sim = Simulation(c_policy, spec, env.mj_model, qpos0[robots], W_cmd[robots],
+        sim = play.Simulation(c_policy, spec, env.mj_model, qpos0[robots], W_cmd[robots],
                          native_ccd=native_ccd)
         for _ in range(steps):
             sim.step()
@@ -139,13 +134,13 @@ def compare_with_mjx(
 ) -> dict[str, Any]:
     """Success of one policy on the same robots in MJX (the evaluation protocol) and C MuJoCo.
 
-    MJX: ``jaxloco.evaluation``'s rollout of ``num_robots`` robots on the evaluation grid's
+    MJX: the evaluation's rollout of ``num_robots`` robots on the evaluation grid's
     ``(terrain, level)`` column (success: never terminated and more than ``success_distance`` m
     from the start). C MuJoCo: the same compiled ``MjModel`` (``env.mj_model``, the model MJX
     was put from) with the player's collision setting (:func:`~jaxloco.play.player_model`), each
     robot started from the ``qpos`` MJX's ``reset_at`` gave it, with the same stored command,
-    stepped by :class:`Simulation` (success: never fell, :func:`~jaxloco.play.fall_state`, the
-    environment's termination, and the same distance). Uses JAX.
+    stepped by :class:`~jaxloco.play.Simulation` (success: never fell,
+    :func:`~jaxloco.play.fall_state`, the environment's termination, and the same distance).
 
     Args:
       run_dir: the training run (its checkpoint drives MJX, and C MuJoCo unless ``c_policy``).

@@ -1,5 +1,6 @@
-"""The checkpoint side of ``jaxloco.policy``: a run's (or a policy directory's) train state restored
-and its deterministic policy as JAX functions.
+"""The checkpoint side of ``jaxloco.policy``: a run's (or a policy directory's) train state
+restored, its deterministic policy as JAX functions, and the deployment metadata of its config
+(:func:`policy_metadata`, public as ``jaxloco.export.policy_metadata``).
 
 ``jaxloco.policy.load_policy`` imports this module only for a checkpoint (it needs JAX and the
 ``train`` extra: flax, optax, orbax, mujoco-mjx), so that an exported policy loads with numpy and
@@ -15,12 +16,16 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from jaxloco import checkpoint, rundir
+from jaxloco import checkpoint, deployment, robot, rundir
 from jaxloco.config import TrainConfig, load_config
 from jaxloco.env import NUM_PRIVILEGED
+from jaxloco.kinematics import A1_GEOMETRY, LEG_NAMES
 from jaxloco.learner import make_stage_ppo
 from jaxloco.observation import NUM_FEET, PROPRIO_DIM, SCAN_SHAPE, Observation
+
+__all__ = ["policy_metadata"]
 
 
 class Restored(NamedTuple):
@@ -31,6 +36,95 @@ class Restored(NamedTuple):
     act: Callable[..., jax.Array]  # three_input_actor's, jitted
     config: TrainConfig
     step: int
+    meta: dict  # policy_metadata of the config, the source the run and the step
+
+
+def _floats(x) -> list[float]:
+    return [float(v) for v in np.asarray(x, np.float64).reshape(-1)]
+
+
+def policy_metadata(config: TrainConfig, source: dict | None = None) -> dict[str, Any]:
+    """Everything outside the ONNX graph that running the policy needs, as a JSON-able dict.
+
+    Args:
+      config: the run's ``TrainConfig`` (its environment's robot, scales, rates, foot map).
+      source: extra provenance to record (e.g. ``{"run": ..., "step": ...}``).
+
+    Returns:
+      A dict; keys: ``format``, ``source``, ``encoder``, ``inputs`` (name -> shape, frame,
+      layout), ``output``, ``obs_scales``, ``command``, ``joint_names``, ``actuator_names``,
+      ``foot_order``, ``default_joint_angles`` (rad), ``action_scale`` (rad), ``action_clip``,
+      ``kp`` (N m/rad), ``kd`` (N m s/rad), ``torque_limits`` (N m), ``sim_dt`` (s),
+      ``substeps``, ``control_hz``, ``footmap`` (weight, sigma, grid), ``scan_grid`` (xs, ys m,
+      yaw frame), ``leg_geometry`` (m), ``start_height`` (m), ``max_tilt`` (rad),
+      ``trunk_contact_grid`` (the base-contact test points), ``terrain_collision``,
+      ``obs_clip``.
+    """
+    env = config.env
+    rc, fm, s = env.robot, env.footmap, env.obs_scales
+    xs, ys = (np.asarray(a, np.float64) for a in fm.axes())
+    layout = deployment.proprio_layout()
+    g = A1_GEOMETRY
+    return {
+        "format": deployment.FORMAT,
+        "source": dict(source or {}),
+        "encoder": config.network.encoder,
+        "inputs": {
+            "proprio": {"shape": ["B", PROPRIO_DIM], "layout": layout},
+            "scan_xyz": {
+                "shape": ["B", *SCAN_SHAPE, 3],
+                "meaning": "m, yaw frame Y_ (x forward, y left, z up), relative to the base: "
+                "(scan x, scan y, terrain height - base height); axis 1 along xs, axis 2 along ys",
+            },
+            "footmap": {
+                "shape": ["B", *SCAN_SHAPE, NUM_FEET],
+                "meaning": "weight * exp(-|grid_xy - Y_foot_xy|^2 / (2 sigma^2)) per foot FR, FL, "
+                "RR, RL; feet from forward kinematics of the measured joint angles",
+            },
+        },
+        "output": {"name": deployment.OUTPUT_NAME, "shape": ["B", config.network.action_dim]},
+        "normalizer": "inside the graph: feed raw observations",
+        "obs_scales": {
+            "lin_vel": s.lin_vel, "ang_vel": s.ang_vel, "dof_pos": s.dof_pos,
+            "dof_vel": s.dof_vel, "command": list(s.command),
+        },
+        "command": {
+            "mode": env.commands.mode,
+            "heading": None if env.commands.heading is None else list(env.commands.heading),
+            "heading_gain": env.commands.heading_gain,
+            "yaw_rate": list(env.commands.yaw_rate),
+            "lin_vel_x": list(env.commands.lin_vel_x),
+            "lin_vel_y": list(env.commands.lin_vel_y),
+        },
+        "joint_names": list(robot.JOINT_NAMES),
+        "actuator_names": [n[: -len("_joint")] for n in robot.JOINT_NAMES],
+        "foot_order": list(LEG_NAMES),
+        "default_joint_angles": _floats(rc.default_joint_angles),
+        "action_scale": rc.action_scale,
+        "action_clip": 100.0,
+        "kp": rc.kp,
+        "kd": rc.kd,
+        "torque_limits": _floats(rc.torque_limits),
+        "joint_lower": _floats(rc.joint_lower),
+        "joint_upper": _floats(rc.joint_upper),
+        "sim_dt": env.sim_dt,
+        "substeps": env.substeps,
+        "control_hz": 1.0 / env.dt,
+        "footmap": {"weight": fm.weight, "sigma": fm.sigma, "length_x": fm.length_x,
+                    "length_y": fm.length_y, "spacing": fm.spacing},
+        "scan_grid": {"xs": _floats(xs), "ys": _floats(ys)},
+        "leg_geometry": {
+            "hip_positions": [list(p) for p in g.hip_positions],
+            "thigh_offset": g.thigh_offset, "thigh_length": g.thigh_length,
+            "calf_length": g.calf_length, "foot_radius": g.foot_radius,
+            "sides": [-1.0, 1.0, -1.0, 1.0],
+        },
+        "start_height": rc.start_height,
+        "max_tilt": env.max_tilt,
+        "trunk_contact_grid": list(env.trunk_contact_grid),
+        "terrain_collision": env.terrain_collision,
+        "obs_clip": config.ppo.obs_clip,
+    }
 
 
 def standard_observation() -> Observation:
@@ -95,4 +189,6 @@ def restore(run_dir: Path, step: int | None, obs_example: Any, on_skip: Any) -> 
         print(f"{run_dir} is being trained now by {who.describe()}; read its "
               f"{'newest complete ' if step is None else ''}checkpoint {got}",
               file=sys.stderr, flush=True)
-    return Restored(ppo.mode, state, jax.jit(three_input_actor(ppo.mode, state)), config, got)
+    meta = policy_metadata(config, {"run": str(run_dir), "step": int(got)})
+    return Restored(ppo.mode, state, jax.jit(three_input_actor(ppo.mode, state)), config, got,
+                    meta)

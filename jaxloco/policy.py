@@ -65,8 +65,10 @@ class Policy(NamedTuple):
       config: the run's :class:`~jaxloco.config.TrainConfig` (its ``config.json``), for a
         checkpoint's; else ``None``.
       step: the checkpoint step read (iterations done), for a checkpoint's; else ``None``.
-      meta: an export's ``policy.json`` dict (``jaxloco.deployment``); ``None`` for a
-        checkpoint (``jaxloco.export.policy_metadata(policy.config)`` builds it).
+      meta: the deployment metadata, ``policy.json``'s dict (``jaxloco.deployment``): an
+        export's file, or for a checkpoint the one its export would carry
+        (``jaxloco.export.policy_metadata`` of its config, the source the directory and the
+        step); ``None`` where a policy was made by hand.
     """
 
     name: str
@@ -169,7 +171,8 @@ def load_policy(
 
         got = _policy_restore.restore(path, step, obs_example, on_skip)
         name = name or (path.name + (f"@{got.step}" if step is not None else ""))
-        return Policy(name, got.apply, got.params, got.act, "jax", path, got.config, got.step)
+        return Policy(name, got.apply, got.params, got.act, "jax", path, got.config, got.step,
+                      got.meta)
     raise FileNotFoundError(
         f"load_policy: argument 'path' is {str(path)!r}; expected a .onnx file, a directory with "
         f"{deployment.ONNX_FILE}, or a run directory with config.json and checkpoints/")

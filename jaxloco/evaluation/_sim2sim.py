@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxloco import export, play
+from jaxloco import play
 from jaxloco.config import load_config
 from jaxloco.evaluation._protocol import make_rollout, run_robots
 from jaxloco.evaluation._setup import EvalConfig, make_eval_env, set_commands
@@ -82,7 +82,7 @@ def compare_grid(
     W_cmd = np.asarray(state.W_command, np.float64)
 
     c_policy = policy if c_policy is None else c_policy  # the run's, through JAX, by default
-    spec = play.PolicySpec.from_metadata(export.policy_metadata(config))
+    spec = play.PolicySpec.from_metadata(policy.meta)  # export.policy_metadata(config)
     rows = []
     for g, (terrain, level, v) in enumerate(task.groups):
         robots = task.group == g

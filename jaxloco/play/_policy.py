@@ -26,8 +26,8 @@ def load_policy(path: str | Path, step: int | None = None) -> tuple[Policy, dict
       step: checkpoint step of a run directory (default the newest).
 
     Returns:
-      ``(policy, meta)``: the :class:`~jaxloco.policy.Policy` (its name the directory's, or the
-      ONNX file's stem) and the export's ``policy.json``, or for a checkpoint the one
+      ``(policy, policy.meta)``: the :class:`~jaxloco.policy.Policy` (its name the directory's,
+      or the ONNX file's stem) and the export's ``policy.json``, or for a checkpoint the one
       ``jaxloco.export.policy_metadata`` writes for its config.
 
     Raises:
@@ -36,13 +36,7 @@ def load_policy(path: str | Path, step: int | None = None) -> tuple[Policy, dict
     path = Path(path)
     policy = policy_lib.load_policy(path, step, name=None if step is None else path.name,
                                     prefer="onnx")
-    if policy.meta is not None:
-        return policy, policy.meta
-    # a checkpoint (JAX is loaded already): the metadata its export would carry
-    from jaxloco import export
-
-    meta = export.policy_metadata(policy.config, {"run": str(path), "step": int(policy.step)})
-    return policy, meta
+    return policy, policy.meta
 
 
 def zero_policy() -> Policy:

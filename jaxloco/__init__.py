@@ -3,7 +3,9 @@
 The core install (jax and numpy) covers the jax-only modules: ``frames``, ``stability``,
 ``commands``, ``kinematics``, ``footmap``, ``terrain``, ``curriculum``, ``observation``,
 ``rewards``, ``randomization``, ``distributions``, ``normalization`` and ``config``; import them
-directly, e.g. ``from jaxloco.stability import cop_margin``. A run's configuration
+directly, e.g. ``from jaxloco.stability import cop_margin``. ``deployment`` (an exported
+policy's format) and ``policy`` (the policy type and loader) import numpy alone: an export loads
+without JAX (with onnxruntime), a checkpoint with the ``train`` extra. A run's configuration
 (``jaxloco.config``) is plain data. The other modules need an extra of ``pyproject.toml``, and
 say which one when it is missing. ``docs/architecture.md`` draws the layers; ``import jaxloco``
 imports nothing and changes nothing in the interpreter.
@@ -15,6 +17,7 @@ __all__ = [
     "commands",
     "config",
     "curriculum",
+    "deployment",
     "distributions",
     "env",
     "evaluation",
@@ -27,6 +30,7 @@ __all__ = [
     "normalization",
     "observation",
     "play",
+    "policy",
     "ppo",
     "randomization",
     "rewards",

@@ -137,7 +137,8 @@ def load_policy(
       on_skip: ``f(run_dir, step, why)`` for each skipped checkpoint (default: one line on
         stderr).
       prefer: where ``path`` holds both a checkpoint and an export, read the checkpoint
-        (``"jax"``, what the evaluation runs) or the export (``"onnx"``, the player's choice).
+        (``"jax"``, what the evaluation runs) or the export (``"onnx"``, the player's choice;
+        the checkpoint all the same where ``step`` is given).
 
     Returns:
       The :class:`Policy` (a checkpoint's on the default device).
@@ -155,7 +156,8 @@ def load_policy(
     if prefer not in ("jax", "onnx"):
         raise ValueError(f"load_policy: argument 'prefer' is {prefer!r}; expected 'jax' or 'onnx'")
     found = deployment.find_export(path)
-    if found is not None and (prefer == "onnx" or not _is_checkpoint(path)):
+    both = found is not None and _is_checkpoint(path)  # jaxloco-export --onnx writes both
+    if found is not None and not (both and (prefer == "jax" or step is not None)):
         if step is not None:
             raise ValueError(f"load_policy: argument 'step' is {step}, but {str(path)!r} is an "
                              "export (one policy, no checkpoints); expected None")

@@ -277,6 +277,48 @@ def test_bad_policy_path_names_the_argument(tmp_path):
         play.PolicySpec.from_metadata({"format": "something else"})
 
 
+def test_the_one_loader_reads_an_export_or_a_checkpoint(flat_export, tmp_path):
+    """``jaxloco.policy.load_policy``: a directory that holds both (``jaxloco-export --onnx``) is
+    read as the checkpoint by default, as the export with ``prefer="onnx"``; both describe the
+    same deployment and act alike."""
+    import shutil
+
+    both = tmp_path / "both"
+    shutil.copytree(FLAT, both)
+    for name in (deployment.ONNX_FILE, deployment.META_FILE):
+        shutil.copy(flat_export / name, both / name)
+    ckpt, onnx = load_policy(both), load_policy(both, prefer="onnx")
+    assert (ckpt.backend, ckpt.step, ckpt.name) == ("jax", 2370, "both")
+    assert ckpt.apply is not None and ckpt.config.network.encoder == "mlp"
+    assert (onnx.backend, onnx.apply, onnx.name, onnx.directory) == ("onnx", None, "policy", both)
+    assert {k: v for k, v in onnx.meta.items() if k != "source"} == {
+        k: v for k, v in ckpt.meta.items() if k != "source"}
+    obs = _random_observations(8)
+    np.testing.assert_allclose(onnx.act(*obs), np.asarray(ckpt.act(*obs)), atol=1e-5, rtol=0)
+    assert load_policy(both, 2370, prefer="onnx").backend == "jax"  # a step: the checkpoint
+    with pytest.raises(ValueError, match="argument 'step'"):
+        load_policy(flat_export, 1)
+    with pytest.raises(ValueError, match="argument 'meta'"):
+        deployment.check_metadata({"format": "jaxloco-policy/0"})
+    assert deployment.read_metadata(flat_export) == onnx.meta
+
+
+def test_old_paths_of_moved_names_warn_and_still_work():
+    from jaxloco import checkpoint, evaluation, policy
+
+    for module, name, new in ((play, "Policy", policy.Policy),
+                              (evaluation, "Policy", policy.Policy),
+                              (checkpoint, "LoadedPolicy", policy.Policy),
+                              (checkpoint, "load_policy", policy.load_policy),
+                              (play, "compare_grid", evaluation.compare_grid),
+                              (play, "compare_with_mjx", evaluation.compare_with_mjx),
+                              (export, "FORMAT", deployment.FORMAT),
+                              (export, "FLAT_WORLD", deployment.FLAT_WORLD),
+                              (play, "FLAT_WORLD", deployment.FLAT_WORLD)):
+        with pytest.warns(DeprecationWarning, match="moved to jaxloco"):
+            assert getattr(module, name) is new, (module.__name__, name)
+
+
 def test_sim2sim_grid_writes_one_row_per_cell(tmp_path, monkeypatch, capsys):
     """``examples/sim2sim.py --terrains ... --levels ...`` runs one ``evaluation.compare_grid``
     for the whole grid and writes a table and one CSV row per cell (the simulation is faked here;

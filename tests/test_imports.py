@@ -78,6 +78,13 @@ def test_a_runs_config_reads_and_writes_with_jax_and_numpy_alone(tmp_path):
     assert not loaded & {*HEAVY, "tyro"}, sorted(loaded & {*HEAVY, "tyro"})
 
 
+def test_the_policy_type_and_the_deployment_format_load_no_jax():
+    # an exported policy is read on a robot-side machine without JAX (jaxloco.play imports these)
+    loaded = _loaded_after("jaxloco.policy", "jaxloco.deployment")
+    assert "numpy" in loaded  # the probe sees what the policy type does need
+    assert not loaded & {"jax", "jaxlib", *HEAVY}, sorted(loaded & {"jax", "jaxlib", *HEAVY})
+
+
 def test_ppo_loads_no_flax_or_mujoco():
     loaded = _loaded_after("jaxloco.ppo")
     assert "optax" in loaded  # the probe sees what ppo does need

@@ -50,7 +50,8 @@ def export(run_dir: str | Path, out_dir: str | Path, step: int | None = None) ->
       The step exported.
 
     Raises:
-      jaxloco.config.ConfigError: ``config.json`` is missing or invalid.
+      FileNotFoundError: ``run_dir`` is not a run directory (``config.json``, ``checkpoints/``).
+      jaxloco.config.ConfigError: ``config.json`` is invalid.
       jaxloco.checkpoint.CheckpointError: no usable checkpoint (or not ``step``).
     """
     run_dir, out_dir = Path(run_dir), Path(out_dir)
@@ -95,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
       argv: the arguments after the program name.
 
     Returns:
-      The exit status: 0 done, 2 a bad argument, config or checkpoint (one line on stderr).
+      The exit status: 0 done, 2 a bad argument, path, config or checkpoint (one line on
+      stderr).
     """
     args = parse_args(argv)
     if args.no_checkpoint and not args.onnx:
@@ -109,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
             for kind, path in export_lib.export_onnx(args.run_dir, args.out_dir,
                                                      args.step).items():
                 print(f"wrote {kind}: {path}")
-    except (config_lib.ConfigError, checkpoint.CheckpointError) as e:
+    except (config_lib.ConfigError, checkpoint.CheckpointError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 0

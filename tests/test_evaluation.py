@@ -18,6 +18,7 @@ from jaxloco import evaluation as ev
 from jaxloco.env import EnvConfig
 from jaxloco.evaluation import _policies, _protocol
 from jaxloco.observation import PROPRIO_SLICES
+from jaxloco.policy import load_policy
 from jaxloco.randomization import NO_RANDOMIZATION
 
 SMALL = ev.EvalConfig(terrains=("smooth",), levels=(0,), num_robots=4, duration_s=2.0,
@@ -265,7 +266,7 @@ def test_the_rollout_takes_the_terrain_as_an_argument_not_a_constant():
 def test_eval_grid_columns_hold_one_level_along_x():
     cfg = terrain.TEST
     cols = [("stones", 2), ("smooth", 0)]
-    grid = ev.build_eval_grid(jax.random.PRNGKey(0), cfg, cols, rows=2)
+    grid = terrain.build_eval_grid(jax.random.PRNGKey(0), cfg, cols, rows=2)
     assert grid.tile_origins.shape == (2, 2, 3)
     ref = terrain.build_grid(jax.random.PRNGKey(0), cfg, types=("stones",), levels=(2,))
     np.testing.assert_array_equal(terrain.tile_heights(grid, 0, 0),
@@ -273,6 +274,8 @@ def test_eval_grid_columns_hold_one_level_along_x():
     np.testing.assert_array_equal(terrain.tile_heights(grid, 1, 0),
                                   terrain.tile_heights(ref, 0, 0))
     np.testing.assert_allclose(grid.tile_origins[0, 1, :2], [2.0, 6.0])
+    with pytest.warns(DeprecationWarning, match="jaxloco.terrain.build_eval_grid"):
+        assert ev.build_eval_grid is terrain.build_eval_grid  # the old path still works
 
 
 # --------------------------------------------------------------------------------------------
@@ -420,8 +423,12 @@ def test_a_policy_loads_without_an_observation_from_its_recorded_spec():
     run = Path(__file__).resolve().parents[1] / "policies" / "paper-mlp"
     step = checkpoint.checkpoint_steps(run)[-1]
     obs = checkpoint.observation_example(checkpoint.read_meta(run, step)["observation"])
-    alone, given = ev.load_policy(run), ev.load_policy(run, obs)
+    alone, given = load_policy(run), load_policy(run, obs_example=obs)
     assert alone.name == given.name == "paper-mlp"
+    assert alone.backend == "jax" and alone.config.network.encoder == "mlp"
+    with pytest.warns(DeprecationWarning, match="jaxloco.policy.load_policy"):
+        old = ev.load_policy(run, obs)  # the old path still works
+    assert old.step == alone.step
     for a, b in zip(jax.tree.leaves(alone.params), jax.tree.leaves(given.params), strict=True):
         np.testing.assert_array_equal(a, b)
     action = jax.jit(alone.apply)(alone.params, jax.tree.map(lambda x: x[None], obs))

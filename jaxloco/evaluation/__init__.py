@@ -17,24 +17,29 @@ Protocol (the paper's section "Evaluation Details"):
   (``sum |tau * qdot|``). Only each robot's first episode counts: the environment resets a robot
   inside ``step`` when its episode ends, and everything after that is masked out.
 
-The evaluation grid (:func:`build_eval_grid`): one column per (terrain, level), ``rows`` copies
-of that tile along +x (the walking direction), so a robot walks 20 m over one difficulty; the
-tiles are those of ``jaxloco.terrain.build_grid`` with the same key (``terrain_seed``; training
-uses 0, evaluation 1 by default, i.e. unseen instances of the same terrain families). All
-(terrain, level) pairs share one environment and one compiled rollout; robots are simulated in
-chunks of ``batch_size``.
+The evaluation grid (``jaxloco.terrain.build_eval_grid``): one column per (terrain, level),
+``rows`` copies of that tile along +x (the walking direction), so a robot walks 20 m over one
+difficulty; the tiles are those of ``jaxloco.terrain.build_grid`` with the same key
+(``terrain_seed``; training uses 0, evaluation 1 by default, i.e. unseen instances of the same
+terrain families). All (terrain, level) pairs share one environment and one compiled rollout;
+robots are simulated in chunks of ``batch_size``.
 
 Commands: the environment samples ``(v, 0, 0)`` with ``v = EvalConfig.velocity`` (its command
 ranges are set to that point); robots of the velocity sweep get their own ``v`` written into
 ``EnvState.W_command`` and into the command entries of the first observation
 (:func:`set_commands`), since ``LocomotionEnv.reset_at`` takes no command.
 
+Policies: every one a ``jaxloco.policy.Policy``; a run's comes from the one loader,
+``jaxloco.policy.load_policy`` (``evaluate_policy(lambda obs: load_policy(run,
+obs_example=obs), ...)`` loads it with an observation of the evaluation's environment).
+
 The package's rooms, each one concept: ``_setup`` (:class:`EvalConfig`, the evaluation
-environment and grid, the robots and their commands), ``_policies`` (:class:`Policy`, constant
-policies, :func:`load_policy`), ``_protocol`` (the masked rollout, :func:`run_robots`,
-:func:`summarize`, :func:`evaluate_policy`), ``_diagnostics`` (:func:`direction_sweep`,
-:func:`heading_response`, :func:`reward_breakdown`), ``_report`` (CSV, Markdown tables, the
-success figure) and ``_render`` (:func:`render_gif`). Every public name is imported from here.
+environment, the robots and their commands), ``_policies`` (constant policies), ``_protocol``
+(the masked rollout, :func:`run_robots`, :func:`summarize`, :func:`evaluate_policy`),
+``_diagnostics`` (:func:`direction_sweep`, :func:`heading_response`, :func:`reward_breakdown`),
+``_report`` (CSV, Markdown tables, the success figure), ``_render`` (:func:`render_gif`) and
+``_sim2sim`` (:func:`compare_with_mjx`, :func:`compare_grid`: the same robots in MJX and in the
+player's C MuJoCo). Every public name is imported from here.
 
 Example::
 
@@ -45,6 +50,7 @@ Example::
 
 from __future__ import annotations
 
+from jaxloco._moved import moved
 from jaxloco.evaluation._diagnostics import (
     HEADING_OFFSETS_DEG,
     SWEEP_DIRECTIONS_DEG,
@@ -52,7 +58,8 @@ from jaxloco.evaluation._diagnostics import (
     heading_response,
     reward_breakdown,
 )
-from jaxloco.evaluation._policies import DUMMY_ACTIONS, Policy, constant_policy, load_policy
+from jaxloco.evaluation._policies import DUMMY_ACTIONS, constant_policy
+from jaxloco.evaluation._policies import load_policy as load_policy  # deprecated: it warns
 from jaxloco.evaluation._protocol import (
     RobotOutcome,
     evaluate_policy,
@@ -72,24 +79,21 @@ from jaxloco.evaluation._report import (
 from jaxloco.evaluation._setup import (
     EvalConfig,
     Task,
-    build_eval_grid,
     eval_env_config,
     make_eval_env,
     make_tasks,
     set_commands,
 )
+from jaxloco.evaluation._sim2sim import compare_grid, compare_with_mjx
 
 __all__ = [
     "EvalConfig",
-    "Policy",
     "RobotOutcome",
     "Task",
     "CSV_COLUMNS",
     "DUMMY_ACTIONS",
     "constant_policy",
-    "load_policy",
     "eval_env_config",
-    "build_eval_grid",
     "make_tasks",
     "make_eval_env",
     "set_commands",
@@ -108,4 +112,10 @@ __all__ = [
     "markdown_tables",
     "plot_results",
     "render_gif",
+    "compare_with_mjx",
+    "compare_grid",
 ]
+
+# The evaluation grid is a terrain function (jaxloco.terrain), the policy type jaxloco.policy's;
+# the old paths warn.
+__getattr__ = moved(__name__, {"build_eval_grid": "jaxloco.terrain", "Policy": "jaxloco.policy"})

@@ -170,7 +170,11 @@ def help_flags() -> dict[str, frozenset[str]]:
         out = subprocess.run([sys.executable, str(script), "--help"], capture_output=True,
                              text=True, timeout=300, cwd=ROOT, env=env)
         assert out.returncode == 0, f"{script.name} --help failed:\n{out.stderr[-2000:]}"
-        return script.stem, frozenset(FLAG.findall(out.stdout))
+        text = out.stdout
+        if "--help-all" in text:  # train: the config fields are behind --help-all
+            text += subprocess.run([sys.executable, str(script), "--help-all"], capture_output=True,
+                                   text=True, timeout=300, cwd=ROOT, env=env, check=True).stdout
+        return script.stem, frozenset(FLAG.findall(text))
 
     with ThreadPoolExecutor(max_workers=4) as pool:
         return dict(pool.map(run, scripts))

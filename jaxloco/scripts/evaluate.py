@@ -33,6 +33,7 @@ from jaxloco import config as config_lib
 from jaxloco import evaluation as ev
 from jaxloco.config import EnvConfig
 from jaxloco.policy import load_policy
+from jaxloco.scripts import _help as help_lib
 
 __all__ = ["main"]
 
@@ -45,7 +46,9 @@ GROUPS = {
 
 def parse_args(argv=None) -> argparse.Namespace:
     d = ev.EvalConfig()
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=help_lib.HelpFormatter,
+                                prog="evaluate.py", add_help=False)
+    p.add_argument("-h", "--help", action="help", help="this help")
     src = p.add_argument_group("what to evaluate (repeat --run / --policy for several methods)")
     src.add_argument("--run", action="append", default=[],
                      help="a training run directory: its newest checkpoint, or RUN@STEP")
@@ -54,23 +57,28 @@ def parse_args(argv=None) -> argparse.Namespace:
     src.add_argument("--name", action="append", default=[],
                      help="method names, in the order of --run then --policy")
     src.add_argument("--combine", nargs="+", type=Path,
-                     help="only merge existing results CSVs into tables and the figure")
-    p.add_argument("--terrains", nargs="+", default=["all"])
-    p.add_argument("--levels", nargs="+", type=int, default=list(d.levels))
-    p.add_argument("--num-robots", type=int, default=d.num_robots)
+                     help="only merge existing results CSVs into tables and the figure "
+                          "(default: none)")
+    p.add_argument("--terrains", nargs="+", default=["all"],
+                   help="terrain names or the groups training, ood, all")
+    p.add_argument("--levels", nargs="+", type=int, default=list(d.levels),
+                   help="difficulty levels 0..9")
+    p.add_argument("--num-robots", type=int, default=d.num_robots,
+                   help="robots per terrain, level and velocity")
     p.add_argument("--duration", type=float, default=d.duration_s, help="seconds")
     p.add_argument("--velocity", type=float, default=d.velocity, help="m/s, terrain protocol")
     p.add_argument("--velocities", nargs="+", type=float, default=list(d.sweep_velocities),
                    help="m/s, the stones sweep")
-    p.add_argument("--sweep-levels", nargs="+", type=int, help="default: --levels")
+    p.add_argument("--sweep-levels", nargs="+", type=int,
+                   help="levels of the stones sweep (default: --levels)")
     p.add_argument("--no-sweep", action="store_true", help="skip the velocity sweep")
     p.add_argument("--batch-size", type=int, default=d.batch_size, help="robots at once")
-    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--seed", type=int, default=d.seed, help="seed of the robots' spawns")
     p.add_argument("--terrain-seed", type=int, default=d.terrain_seed,
                    help="evaluation tiles (training uses 0)")
     p.add_argument("--noise", action="store_true", help="keep the run's observation noise")
     p.add_argument("--action-delay", type=float, default=d.action_delay_s,
-                   help="s, the robot's action delay (default 0: acts at once)")
+                   help="s, the robot's action delay (0: acts at once)")
     p.add_argument("--random-heading", action="store_true",
                    help="spawn at uniform headings, still commanded along world +x")
     p.add_argument("--spawn-heading", type=float, default=d.spawn_heading_deg,
@@ -80,10 +88,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="which robot geoms collide with the terrain (default: each run's own; "
                         "'feet+knees' asks whether a feet-only policy steps through edges with "
                         "its knees)")
-    p.add_argument("--out", type=Path)
+    p.add_argument("--out", type=Path, help="output directory (default: results/<first method>)")
     p.add_argument("--gif", action="store_true", help="also render rollout.gif of one robot")
-    p.add_argument("--gif-terrain", default="stones", help="the GIF's terrain (default stones)")
-    p.add_argument("--gif-level", type=int, default=5, help="the GIF's level (default 5)")
+    p.add_argument("--gif-terrain", default="stones", help="the GIF's terrain")
+    p.add_argument("--gif-level", type=int, default=5, help="the GIF's level")
     return p.parse_args(argv)
 
 

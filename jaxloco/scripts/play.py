@@ -33,27 +33,33 @@ from pathlib import Path
 
 from jaxloco import play
 from jaxloco.policy import Policy
+from jaxloco.scripts import _help as help_lib
 
 __all__ = ["main"]
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=help_lib.HelpFormatter,
+                                prog="play.py", add_help=False)
+    p.add_argument("-h", "--help", action="help", help="this help")
     p.add_argument("policy", type=Path, help="run directory, export directory or .onnx file")
-    p.add_argument("--step", type=int, help="checkpoint step of a run directory")
-    p.add_argument("--terrain", default="flat", help="a jaxloco terrain name (default flat)")
+    p.add_argument("--step", type=int,
+                   help="checkpoint step of a run directory (default: the newest)")
+    p.add_argument("--terrain", default="flat", help="a jaxloco terrain name")
     p.add_argument("--level", type=int, default=0, help="difficulty level 0..9")
     p.add_argument("--headless", action="store_true", help="no viewer: a fixed command")
     p.add_argument("--command", nargs=3, type=float, metavar=("VX", "VY", "WZ"),
-                   help="m/s, m/s, rad/s (headless default 1 0 0; viewer default 0 0 0)")
+                   help="m/s, m/s, rad/s (default: 1 0 0 headless, 0 0 0 in a viewer)")
     p.add_argument("--duration", type=float, default=20.0, help="s, headless run length")
-    p.add_argument("--json", type=Path, help="write the headless result here")
-    p.add_argument("--video", type=Path, help="headless: also render a .gif or .mp4")
+    p.add_argument("--json", type=Path, help="write the headless result here (default: none)")
+    p.add_argument("--video", type=Path,
+                   help="headless: also render a .gif or .mp4 (default: none)")
     p.add_argument("--zero", action="store_true", help="replace the policy by zero actions")
     p.add_argument("--web", action="store_true", help="a browser viewer (viser); prints its URL")
-    p.add_argument("--port", type=int, default=8080, help="--web: port (default 8080)")
+    p.add_argument("--port", type=int, default=8080,
+                   help="--web: port (a busy one moves to the next free)")
     p.add_argument("--host", default="0.0.0.0",
-                   help="--web: interface (default 0.0.0.0; 127.0.0.1 for this machine only)")
+                   help="--web: interface (127.0.0.1 for this machine only)")
     p.add_argument("--native-ccd", action="store_true",
                    help="collide with MuJoCo's native CCD, its default (the player turns it off: "
                         "jaxloco.play.player_model)")

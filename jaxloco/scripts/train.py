@@ -9,9 +9,10 @@
     jaxloco-train --run-dir runs/flat --resume --iterations 2000   # continue a run
     jaxloco-train --run-dir runs/flat --resume 1500   # continue from checkpoint 1500
 
-Config fields are flags by their dotted names, typed and checked by tyro (``--help`` lists them
-all for the chosen ``--preset``); ``--set dotted.name=value`` (repeatable, applied last) is the
-same with Python literals, and also sets a whole section: ``env.terrain=TEST``,
+Config fields are flags by their dotted names, typed and checked by tyro (``--help`` lists the
+config's sections, ``--help-section ppo`` one section's fields, ``--help-all`` every field, each
+with its value in the ``--preset`` named beside it); ``--set dotted.name=value`` (repeatable,
+applied last) is the same with Python literals, and also sets a whole section: ``env.terrain=TEST``,
 ``env.noise=None``, ``env.noise=NoiseConfig``. A bad value is one line and exit status 2.
 
 A run directory gets ``config.json``, ``metrics.jsonl``, ``tb/`` (TensorBoard), ``checkpoints/``
@@ -32,6 +33,7 @@ from pathlib import Path
 
 from jaxloco import checkpoint, cli, rundir, training
 from jaxloco import config as config_lib
+from jaxloco.scripts import _help as help_lib
 
 __all__ = ["main"]
 
@@ -40,32 +42,51 @@ SHORTHANDS = {"encoder": "network.encoder", "stability": "env.stability",
               "command_mode": "env.commands.mode"}
 
 
+DEFAULT_PRESET = "cpu"
+"""The preset a command line without ``--preset`` starts from."""
+
+
 def run_parser() -> argparse.ArgumentParser:
     """The options of the run itself; everything else is a config field (tyro)."""
-    p = argparse.ArgumentParser(description=__doc__, add_help=False,
-                                formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("-h", "--help", action="store_true", help="this help, then the config fields")
-    p.add_argument("--preset", default="cpu", choices=sorted(config_lib.PRESETS))
-    p.add_argument("--run-dir", type=Path, help="output directory (default runs/<preset>-<time>)")
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] + "\n\n" +
+                                __doc__.split("\n\n")[1], add_help=False,
+                                formatter_class=help_lib.HelpFormatter, prog="train.py")
+    p.add_argument("-h", "--help", action="store_true",
+                   help="this help: the run's flags, then the config's sections")
+    p.add_argument("--help-section", metavar="NAME",
+                   help="the fields of one config section (ppo, env.terrain, top, ...) with "
+                        "their values in --preset (default: none)")
+    p.add_argument("--help-all", action="store_true",
+                   help="every config field with its value in --preset")
+    p.add_argument("--preset", default=DEFAULT_PRESET, choices=sorted(config_lib.PRESETS),
+                   help="the config to start from (jaxloco.config.PRESETS)")
+    p.add_argument("--run-dir", type=Path,
+                   help="output directory (default: runs/<preset>-<time>)")
     p.add_argument("--resume", nargs="?", const=-1, type=int, metavar="STEP",
-                   help="continue the run in --run-dir (from checkpoint STEP if given)")
-    p.add_argument("--encoder", help="network.encoder")
-    p.add_argument("--stability", help="env.stability")
-    p.add_argument("--command-mode", help="env.commands.mode")
+                   help="continue the run in --run-dir, from its newest checkpoint or from STEP "
+                        "(default: a new run)")
+    p.add_argument("--encoder", help="short for --network.encoder (default: the preset's)")
+    p.add_argument("--stability", help="short for --env.stability (default: the preset's)")
+    p.add_argument("--command-mode",
+                   help="short for --env.commands.mode (default: the preset's)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field by dotted name, e.g. env.terrain=TEST "
-                        "(repeatable; applied after the flags)")
+                        "(repeatable; applied after the flags) (default: none)")
     p.add_argument("--logger", action="append", choices=config_lib.LOGGERS, default=None,
                    help="also log to this (repeatable): wandb = Weights & Biases beside "
-                        "TensorBoard (loggers)")
+                        "TensorBoard (default: the config's loggers)")
     p.add_argument("--no-progress", action="store_true", help="print lines, no progress bar")
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
-                   help="stop (checkpointed, resumable) once this much wall time has passed")
+                   help="stop (checkpointed, resumable) once this much wall time has passed "
+                        "(default: none)")
     p.add_argument("--distributed", action="store_true",
                    help="multi-host: call jax.distributed.initialize() first")
-    p.add_argument("--coordinator", help="host:port of process 0 (with --distributed)")
-    p.add_argument("--num-processes", type=int)
-    p.add_argument("--process-id", type=int)
+    p.add_argument("--coordinator", help="host:port of process 0 (with --distributed) "
+                                         "(default: what JAX detects)")
+    p.add_argument("--num-processes", type=int,
+                   help="hosts in the run (with --distributed) (default: what JAX detects)")
+    p.add_argument("--process-id", type=int,
+                   help="this host's index (with --distributed) (default: what JAX detects)")
     return p
 
 
@@ -104,11 +125,8 @@ def main(argv: list[str] | None = None) -> int:
       checkpoint.
     """
     args, fields = parse_args(argv)
-    if args.help:
-        run_parser().print_help()
-        print("\nconfig fields (defaults of --preset):")
-        cli.parse_cli(["--help"], config_lib.PRESETS[args.preset], prog="train.py")
-        return 0
+    if args.help or args.help_all or args.help_section is not None:
+        return _help(args)
     if args.resume is not None and args.resume < -1:
         print(f"error: --resume STEP must be >= 0; got {args.resume}", file=sys.stderr)
         return 2
@@ -130,6 +148,25 @@ def main(argv: list[str] | None = None) -> int:
     if result.signal is not None:
         return 128 + result.signal
     return 1 if result.stopped and result.stopped.startswith("NaN") else 0
+
+
+def _help(args: argparse.Namespace) -> int:
+    """``--help``: the run's flags, then the config's sections; ``--help-section NAME`` and
+    ``--help-all``: config fields. Values are those of the preset on the command line."""
+    config = config_lib.PRESETS[args.preset]
+    source = f"preset {args.preset!r}" + (" (the default; --preset NAME for another)"
+                                          if args.preset == DEFAULT_PRESET else "")
+    if args.help_all or args.help_section is not None:
+        try:
+            print(help_lib.format_fields(config, source, args.help_section, prog="train.py"))
+        except config_lib.ConfigError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        return 0
+    print(run_parser().format_help().rstrip())
+    print()
+    print(help_lib.format_sections(config, source))
+    return 0
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@
     python examples/train.py --run-dir runs/flat --resume --iterations 2000   # continue a run
     python examples/train.py --run-dir runs/flat --resume 1500   # continue from checkpoint 1500
 
-The command line is ``jaxloco/scripts/train.py`` (``--help`` lists every flag): a preset
+The command line is ``jaxloco/scripts/train.py`` (``--help``: its flags and the config's
+sections; ``--help-section ppo``: one section's fields; ``--help-all``: every field): a preset
 (``jaxloco.config.PRESETS``) or the resumed run's ``config.json``, its fields set by flags
 (``jaxloco.cli``), then ``jaxloco.training.train``. In code::
 

@@ -104,3 +104,13 @@ def test_evaluate_and_play_show_every_default(module, capsys):
     if module is evaluate:
         assert _default_of(text, "--num-robots") == "1000"
         assert _default_of(text, "--levels") == "0 1 2 3 4 5 6 7 8 9"
+
+
+def test_resume_help_shows_the_runs_own_values(capsys, tmp_path):
+    from jaxloco import config as config_lib
+
+    config_lib.save_config(dataclasses.replace(PRESETS["cpu"], num_envs=48),
+                           tmp_path / "config.json")
+    text = _train_help(capsys, "--run-dir", str(tmp_path), "--resume", "--help-section", "top")
+    assert _default_of(text, "--num-envs") == "48"
+    assert "config.json" in text

@@ -11,9 +11,9 @@
 
 Config fields are flags by their dotted names, typed and checked by tyro (``--help`` lists the
 config's sections, ``--help-section ppo`` one section's fields, ``--help-all`` every field, each
-with its value in the ``--preset`` named beside it); ``--set dotted.name=value`` (repeatable,
-applied last) is the same with Python literals, and also sets a whole section: ``env.terrain=TEST``,
-``env.noise=None``, ``env.noise=NoiseConfig``. A bad value is one line and exit status 2.
+with its value in the ``--preset`` named beside it, or in the resumed run's ``config.json``);
+``--set dotted.name=value`` (repeatable, applied last) is the same with Python literals, and
+also sets a whole section: ``env.terrain=TEST``, ``env.noise=None``, ``env.noise=NoiseConfig``. A bad value is one line and exit status 2.
 
 A run directory gets ``config.json``, ``metrics.jsonl``, ``tb/`` (TensorBoard), ``checkpoints/``
 (orbax) and ``learning_curve.png``. ``--resume [STEP]`` reads the run's ``config.json`` (the preset
@@ -152,10 +152,18 @@ def main(argv: list[str] | None = None) -> int:
 
 def _help(args: argparse.Namespace) -> int:
     """``--help``: the run's flags, then the config's sections; ``--help-section NAME`` and
-    ``--help-all``: config fields. Values are those of the preset on the command line."""
+    ``--help-all``: config fields. Values are those of the preset on the command line, or with
+    ``--resume --run-dir RUN`` those of the run's ``config.json``."""
     config = config_lib.PRESETS[args.preset]
     source = f"preset {args.preset!r}" + (" (the default; --preset NAME for another)"
                                           if args.preset == DEFAULT_PRESET else "")
+    try:
+        if args.resume is not None and args.run_dir is not None:
+            config = config_lib.load_config(args.run_dir)
+            source = f"the run's {args.run_dir / 'config.json'}"
+    except config_lib.ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     if args.help_all or args.help_section is not None:
         try:
             print(help_lib.format_fields(config, source, args.help_section, prog="train.py"))

@@ -13,7 +13,8 @@ Config fields are flags by their dotted names, typed and checked by tyro (``--he
 config's sections, ``--help-section ppo`` one section's fields, ``--help-all`` every field, each
 with its value in the ``--preset`` named beside it, or in the resumed run's ``config.json``);
 ``--set dotted.name=value`` (repeatable, applied last) is the same with Python literals, and
-also sets a whole section: ``env.terrain=TEST``, ``env.noise=None``, ``env.noise=NoiseConfig``. A bad value is one line and exit status 2.
+also sets a whole section: ``env.terrain=TEST``, ``env.noise=None``, ``env.noise=NoiseConfig``.
+A bad value is one line and exit status 2.
 
 A run directory gets ``config.json``, ``metrics.jsonl``, ``tb/`` (TensorBoard), ``checkpoints/``
 (orbax) and ``learning_curve.png``. ``--resume [STEP]`` reads the run's ``config.json`` (the preset

@@ -3,7 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: test train lint install browser
+.PHONY: test test-fast train lint install browser
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -31,6 +31,12 @@ browser:
 test: install browser
 	$(BIN)/ruff check jaxloco tests examples bench
 	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q -n 2
+
+# The edit loop: lint, then the suite less the tests marked slow (MJX environments, training
+# loops, notebooks, example scripts end to end; tests/conftest.py). A few minutes on 2 cores.
+test-fast: install
+	$(BIN)/ruff check jaxloco tests examples bench
+	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q -n 2 -m "not slow"
 
 # The main job: a small training run that works on a CPU by default.
 train: install

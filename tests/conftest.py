@@ -1,5 +1,23 @@
-"""Test-suite settings: hypothesis profiles, chosen by ``HYPOTHESIS_PROFILE``, and the toy
-run that the run-layer fault tests share.
+"""Test-suite settings: the ``slow`` tier, hypothesis profiles, chosen by ``HYPOTHESIS_PROFILE``,
+and the toy run that the run-layer fault tests share.
+
+Two tiers: ``make test`` runs everything (what CI runs); ``make test-fast`` (``pytest -m "not
+slow"``, a few minutes on 2 cores) is the edit loop. A test is marked ``slow``
+(``pytestmark = pytest.mark.slow`` for a module that is slow throughout, ``@pytest.mark.slow`` on
+one test) when it
+
+* builds and compiles an MJX environment (``LocomotionEnv``, Playground's Go1), directly or through
+  a fixture, or plays a committed policy in one (evaluation, export, sim-to-sim, the viewer);
+* compiles the real training iteration (PPO over the MJX environment, brax's trainer), or runs a
+  notebook, an example script or a README block end to end;
+* or otherwise takes more than ~10 s on 2 CPU cores (a subprocess that collects the suite,
+  several interpreters importing the training stack).
+
+The pure primitives' property tests, the toy-environment training runs, configs, docs and
+packaging checks stay fast; ``tests/test_fast_tier.py`` checks that the fast tier keeps them and
+requests no MJX-environment fixture.
+
+Hypothesis profiles:
 
 * ``ci`` (default): reproducible (derandomized), 30 examples per property;
 * ``dev``: 30 random examples per run, so repeated local runs explore new inputs;

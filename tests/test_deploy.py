@@ -77,6 +77,7 @@ def test_onnx_equals_jax_policy(run, tmp_path):
         np.testing.assert_allclose(got[rows], want[rows], atol=1e-5, rtol=0)
 
 
+@pytest.mark.slow
 def test_metadata_describes_the_observation(flat_export):
     meta = json.loads((flat_export / "policy.json").read_text())
     layout = meta["inputs"]["proprio"]["layout"]
@@ -98,6 +99,7 @@ def _tilted_moving_state(env, rng, level=2):
     return state, qpos, rng.normal(size=env.mj_model.nv)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("terrain", ["rough", "stones"])
 def test_player_observation_equals_the_environments(terrain):
     """``play.observe`` from ``MjData`` against ``LocomotionEnv._observe`` at a tilted, moving
@@ -143,6 +145,7 @@ def _world_xy(qpos, scan):
     return np.stack([qpos[0] + c * x - s * y, qpos[1] + s * x + c * y], -1)
 
 
+@pytest.mark.slow
 def test_player_falls_where_the_environment_terminates():
     """``play.fall_state`` against the environment's termination (base contact of the trunk's
     test points, tilt beyond ``max_tilt``) at random poses low over stairs: the same verdict
@@ -201,6 +204,7 @@ def test_player_falls_where_the_environment_terminates():
     assert touches > 0  # legs touched the terrain where neither engine calls it a fall
 
 
+@pytest.mark.slow
 def test_player_contacts_keep_the_paper_policy_up_on_stairs_down():
     """The paper's policy walks down stairs (level 3) in the player's C MuJoCo without a fall:
     8 robots spawned across the platform, 6 s at 1 m/s. The player collides with MuJoCo's native
@@ -231,6 +235,7 @@ def test_player_contacts_keep_the_paper_policy_up_on_stairs_down():
     assert np.mean([r["distance_m"] for r in results]) > 3.0  # down the stairs, not standing
 
 
+@pytest.mark.slow
 def test_flat_policy_walks_in_c_mujoco(tmp_path):
     out = tmp_path / "walk.json"
     subprocess.run([sys.executable, str(ROOT / "examples" / "play.py"), str(FLAT), "--headless",
@@ -251,6 +256,7 @@ def test_zero_policy_does_not_walk():
     assert not result["fell"]
 
 
+@pytest.mark.slow
 def test_onnx_play_needs_no_jax(flat_export, tmp_path):
     out = tmp_path / "walk.json"
     block = "import sys\nfor m in ('jax', 'jaxlib', 'flax', 'optax'): sys.modules[m] = None\n"

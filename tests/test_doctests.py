@@ -13,6 +13,8 @@ import subprocess
 import sys
 import tomllib
 
+import pytest
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PYTEST = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]
 
@@ -24,6 +26,7 @@ def test_the_suite_collects_every_modules_doctests():
     assert "NUMBER" in PYTEST["doctest_optionflags"]
 
 
+@pytest.mark.slow
 def test_a_plain_pytest_run_collects_the_examples():
     # what `make test` runs (`pytest -q`, no path) collects the examples of these modules
     out = subprocess.run(

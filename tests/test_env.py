@@ -51,6 +51,7 @@ def _with(state, **changes):
     return state.replace(**changes)
 
 
+@pytest.mark.slow
 def test_reset_and_step_shapes(env, fns, start):
     reset, step = fns
     s = reset(jax.random.split(jax.random.PRNGKey(0), 3))
@@ -64,6 +65,7 @@ def test_reset_and_step_shapes(env, fns, start):
         assert bool(jnp.all(jnp.isfinite(leaf)))
 
 
+@pytest.mark.slow
 def test_no_nan_after_hundreds_of_random_steps_on_every_terrain(env, fns, start):
     _, step = fns
 
@@ -85,6 +87,7 @@ def test_no_nan_after_hundreds_of_random_steps_on_every_terrain(env, fns, start)
     assert float(jnp.sum(term)) > 0
 
 
+@pytest.mark.slow
 def test_every_reward_term_is_present_with_the_papers_weight(env, fns, start):
     _, step = fns
     s = step(start, jnp.zeros((NUM_ROBOTS, 12)))
@@ -114,6 +117,7 @@ def test_every_reward_term_is_present_with_the_papers_weight(env, fns, start):
     assert bool(jnp.all(t.joint_error <= 0)) and bool(jnp.all(t.collisions <= 0))
 
 
+@pytest.mark.slow
 def test_dropping_the_robot_on_its_back_terminates(env, fns, start):
     _, step = fns
     # upside down (180 degrees about x), 0.15 m above the ground of its spawn
@@ -129,6 +133,7 @@ def test_dropping_the_robot_on_its_back_terminates(env, fns, start):
     assert bool(jnp.all(s.truncation == 0))
 
 
+@pytest.mark.slow
 def test_a_robot_turning_in_place_sees_its_world_command_rotate(env, fns, start):
     _, step = fns
     world_cmd = jnp.tile(jnp.array([1.0, 0.0, 0.0]), (NUM_ROBOTS, 1))
@@ -156,6 +161,7 @@ def test_a_robot_turning_in_place_sees_its_world_command_rotate(env, fns, start)
     assert np.all(np.asarray(observed[:, 0])[back] < -0.3)
 
 
+@pytest.mark.slow
 def test_heading_commands_turn_the_robot_towards_its_target_heading():
     """With heading commands the observed yaw-rate command is 0.5 x the wrapped heading error
     after the step (legged_gym's rule), whatever the stored third entry was before; the step's
@@ -183,6 +189,7 @@ def test_heading_commands_turn_the_robot_towards_its_target_heading():
     np.testing.assert_allclose(np.asarray(s.metrics.heading_error), np.abs(err), atol=1e-3)
 
 
+@pytest.mark.slow
 def test_curriculum_levels_move_both_ways(env, fns, start):
     _, step = fns
     n = NUM_ROBOTS
@@ -218,6 +225,7 @@ def test_curriculum_levels_move_both_ways(env, fns, start):
     assert bool(jnp.all(jnp.where(ended, s.step_count == 0, True)))
 
 
+@pytest.mark.slow
 def test_commands_resample_on_each_robots_own_clock(env, fns, start):
     """Law: a robot's command is resampled exactly where ``step_count + resample_phase`` reaches a
     multiple of the resampling period, and robots whose episodes end at the same step draw
@@ -247,6 +255,7 @@ def test_commands_resample_on_each_robots_own_clock(env, fns, start):
     assert len(set(phases.tolist())) > ended.sum() // 2
 
 
+@pytest.mark.slow
 def test_reward_terms_sum_to_the_reward(env, fns, start):
     _, step = fns
     s = step(start, 0.3 * jnp.ones((NUM_ROBOTS, 12)))
@@ -259,6 +268,7 @@ def test_config_rejects_unknown_stability_criterion():
         env_lib.EnvConfig(stability="zmp")
 
 
+@pytest.mark.slow
 def test_equal_configs_give_equal_environments_and_one_compilation(env):
     # law: the environment is data. Two environments built from equal (not identical) configs
     # have equal tree structures, so a jitted function of the environment traces once for both;
@@ -306,6 +316,7 @@ def _golden_rollout(fns, start) -> dict[str, np.ndarray]:
     return out
 
 
+@pytest.mark.slow
 def test_the_step_reproduces_its_golden_values(fns, start):
     """The step's outputs equal those of the step before it was split into named parts
     (``_measure``, ``_reward_terms``, ``_termination``, ``_auto_reset``; the golden file was

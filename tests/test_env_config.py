@@ -70,6 +70,7 @@ def test_the_changed_config_changes_every_field():
     assert not same, f"add a changed value for {same}"
 
 
+@pytest.mark.slow
 def test_the_model_fields_reach_the_compiled_model(changed):
     m, idx = changed.mj_model, changed.index
     np.testing.assert_allclose(m.actuator_ctrlrange[idx.actuator_ids, 1], CHANGED.torque_limits)

@@ -32,6 +32,7 @@ def dummy_rows():
             for name in ("zero", "fold")}
 
 
+@pytest.mark.slow
 def test_standing_still_survives_without_success(dummy_rows):
     (row,) = dummy_rows["zero"]
     assert row["protocol"] == "terrain" and row["terrain"] == "smooth" and row["n"] == 4
@@ -40,6 +41,7 @@ def test_standing_still_survives_without_success(dummy_rows):
     assert np.isfinite(row["power"]) and row["tracking_error"] > 0.5  # commanded 1 m/s, ~0 done
 
 
+@pytest.mark.slow
 def test_folding_the_legs_falls(dummy_rows):
     (row,) = dummy_rows["fold"]
     assert row["survival"] == 0.0 and row["success"] == 0.0
@@ -187,6 +189,7 @@ def test_a_policy_that_ignores_commands_moves_the_same_whatever_the_direction(ca
         assert 0.2 < r["base_z"] < 0.45  # standing on its legs
 
 
+@pytest.mark.slow
 def test_a_policy_that_does_not_move_keeps_the_heading_error_it_was_given():
     """heading_response's law: the standing policy never turns, so each robot's heading error
     stays the offset it was commanded (to the drift of settling on its legs); the zero offset
@@ -213,6 +216,7 @@ def test_heading_response_refuses_a_run_without_heading_commands():
         ev.heading_response(ev.constant_policy("zero"), EnvConfig(), velocity=-1.0)
 
 
+@pytest.mark.slow
 def test_reward_breakdown_terms_add_up_to_the_reward_of_the_steps_walked():
     """reward_breakdown's law: with the clip at 0 off, the reward per step walked is the sum of
     its weighted terms per step walked, at every heading; a standing robot stays on its spot,
@@ -345,6 +349,7 @@ def test_plot_writes_a_png(tmp_path):
     assert (tmp_path / "success.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_random_heading_robots_face_anywhere_and_are_commanded_along_world_x():
     """``EvalConfig.random_heading``: spawn headings spread over the circle; the protocol's
     command (as its rollout sets it) is still 1 m/s along world +x, and with the heading

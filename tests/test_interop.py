@@ -231,6 +231,7 @@ def test_patch_gives_jax_a_working_device_put_replicated():
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_brax_ppo_train_runs_on_the_terrain_curriculum():
     """brax.training.agents.ppo.train, two tiny training epochs on LocomotionEnv (the TEST
     curriculum grid, feet-only collisions, 10-step episodes so that time-outs and the
@@ -319,6 +320,7 @@ def _independent_foot_state(env, data):
     return sites[:, :2] - trunk[:2], forces
 
 
+@pytest.mark.slow
 def test_go1_stability_term_is_cop_margin_of_the_go1s_own_feet(go1):
     # Law: the wrapper's margin equals jaxloco.stability.cop_margin of the Go1's feet and foot
     # forces read independently (numpy, from MJX's contact solution); the reward term is
@@ -344,6 +346,7 @@ def test_go1_stability_term_is_cop_margin_of_the_go1s_own_feet(go1):
     np.testing.assert_allclose(forces.sum(), 9.81 * mass, rtol=0.3)  # N: it carries its weight
 
 
+@pytest.mark.slow
 def test_go1_reward_is_playgrounds_plus_the_stability_term(go1):
     # Playground's reward is clip(sum of its scaled terms * dt, 0, 1e4); the wrapper adds the
     # stability term times dt after the clip.
@@ -382,6 +385,7 @@ def test_go1_leg_geometry_gives_the_go1s_foot_sites():
         np.testing.assert_allclose(B_fk, B_sites, atol=2e-6)
 
 
+@pytest.mark.slow
 def test_go1_foot_map_observation_is_the_map_of_the_go1s_feet(go1):
     # Law: the appended observation is foot_position_map of the Go1's foot sites (placed by
     # MuJoCo, not by jaxloco's kinematics) in the yaw frame, after reset and after steps; the

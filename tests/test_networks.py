@@ -42,6 +42,7 @@ def _built(encoder, **overrides):
     return net, params, jax.jit(net.apply)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("encoder", networks.ENCODERS)
 def test_output_shapes_for_any_batch_axes(encoder):
     net, params, apply = _built(encoder)
@@ -69,6 +70,7 @@ def test_initial_policy_is_unit_gaussian_around_a_small_mean(encoder):
     assert float(jnp.max(jnp.abs(mean))) < 0.5  # policy head scaled by 0.01
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("encoder", ["footmap_attention", "cnn", "transformer"])
 def test_convolution_implementations_agree(encoder):
     # im2col (the CPU default), the banded form and XLA's convolution share parameters and give
@@ -81,6 +83,7 @@ def test_convolution_implementations_agree(encoder):
             np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5, err_msg=impl)
 
 
+@pytest.mark.slow
 @given(h=st.integers(1, 9), w=st.integers(1, 9), cin=st.integers(1, 3), cout=st.integers(1, 4),
        k=st.sampled_from([1, 3, 5]), stride=st.integers(1, 3), seed=st.integers(0, 2**16))
 def test_banded_convolution_is_xlas_convolution(h, w, cin, cout, k, stride, seed):
@@ -270,6 +273,7 @@ def _rel(a, b) -> float:
     return float(jnp.linalg.norm(a - b) / jnp.maximum(jnp.linalg.norm(b), 1e-12))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("encoder", ["footmap_attention", "attention"])
 def test_folded_attention_has_flax_mhas_parameters_and_gradients(encoder):
     # law: the folded single-query attention is flax's MHA rewritten, on the same parameter
@@ -294,6 +298,7 @@ def test_folded_attention_has_flax_mhas_parameters_and_gradients(encoder):
         assert _rel(g, r) < 1e-5, (jax.tree_util.keystr(path[0]), _rel(g, r))
 
 
+@pytest.mark.slow
 def test_banded_convolutions_give_the_losses_and_gradients_of_im2col():
     # law: the banded form computes the paper encoder's function with the same parameters: the
     # PPO loss and every gradient leaf within 1e-5 relative of the im2col form (float32).
@@ -309,6 +314,7 @@ def test_banded_convolutions_give_the_losses_and_gradients_of_im2col():
         assert _rel(g, r) < 1e-5, (jax.tree_util.keystr(path[0]), _rel(g, r))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("encoder", ["footmap_attention", "cnn", "transformer"])
 def test_bfloat16_encoders_stay_within_bfloat16_rounding_of_float32(encoder):
     # bfloat16 has an 8-bit mantissa (relative rounding 2^-8 = 0.4 %): the loss within 1 %, the
@@ -388,6 +394,7 @@ def test_matmul_precision_reaches_every_encoder_product(precision, conv_impl, at
         assert ops.count(name) == 2 * 8 and set(ops) == {"DEFAULT", name}, ops
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("conv_impl", "attention_impl"), [("im2col", "folded"), ("xla", "flax")])
 def test_matmul_precisions_agree_with_float32(conv_impl, attention_impl):
     # law: every precision computes the same function as full float32 up to rounding: the

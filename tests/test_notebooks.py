@@ -105,6 +105,7 @@ def test_notebook_is_committed_with_the_outputs_of_its_code(path):
     assert figures(nb) > 0, f"{path.name} was committed without a figure"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs(path, tmp_path, kernel_specs):
     committed = nbformat.read(path, as_version=4)

@@ -274,6 +274,7 @@ def _random_rollout(algo, state, t_len=8, b_len=4, seed=0):
                                     rng.normal(size=(b_len,)).astype(np.float32))
 
 
+@pytest.mark.slow
 def test_update_is_jittable_and_does_not_recompile():
     algo = _tiny()
     state = algo.init(jax.random.key(0), _obs(np.zeros((4, 6), np.float32)))
@@ -340,6 +341,7 @@ def test_update_steps_the_learning_rate_once_per_minibatch(offset, factor):
     np.testing.assert_allclose(m.kl, offset**2, rtol=0.05)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("chunks", [2, 4])
 @pytest.mark.parametrize("advantage_normalization", ["batch", "minibatch"])
 def test_gradient_of_a_mean_is_the_mean_of_its_slices_gradients(chunks, advantage_normalization):
@@ -432,6 +434,7 @@ def pm_score(policy, key, n=512):
     return jnp.mean(jax.lax.scan(body, pm_reset(key, n), None, EPISODE_STEPS)[1])
 
 
+@pytest.mark.slow
 def test_ppo_solves_point_mass_reaching():
     num_envs, steps, iterations = 128, 32, 40
     algo = _tiny()  # the paper's PPOConfig: lr 1e-4 (adaptive), 5 x 4 minibatches, clip 0.2

@@ -4,6 +4,7 @@ import pathlib
 import re
 
 import numpy as np
+import pytest
 
 README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
 
@@ -21,6 +22,7 @@ def test_readme_api_tour_runs_and_its_comments_hold():
     assert scope["fmap"].shape == (17, 11, 4)
 
 
+@pytest.mark.slow
 def test_readme_committed_policy_block_runs(monkeypatch, capsys):
     """The second python block (a committed policy through the library) runs from the repository
     root as written and prints the paper's tables for the rows it evaluated."""

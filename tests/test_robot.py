@@ -353,6 +353,7 @@ def test_collision_counts_and_trunk_contact_after_a_limp_fall(option):
     assert bool(robot.trunk_contact(mx, dx, idx)) is (option == "all")
 
 
+@pytest.mark.slow
 def test_mjx_standing_and_contact_forces():
     """MJX (impl="jax"), one compiled function: a 2 s settle reaches plain MuJoCo's height with the
     weight on the feet; and MJX's own collision + solve, on a state settled by plain MuJoCo, gives

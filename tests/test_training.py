@@ -382,6 +382,7 @@ def _two_device_main() -> None:
     print(f"MAXDIFF {diff:.3e}")
 
 
+@pytest.mark.slow
 def test_two_devices_give_the_single_device_update():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
                JAX_PLATFORMS="cpu")
@@ -593,6 +594,7 @@ def test_config_from_dict_reads_an_integer_for_a_number_and_a_list_for_a_tuple()
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_smoke_real_env_one_iteration(tmp_path):
     """The real LocomotionEnv (feet and legs colliding, full domain randomization, the tiny
     TEST grid) with a narrow footmap_attention network: one iteration, a checkpoint."""
@@ -627,6 +629,7 @@ def test_smoke_real_env_one_iteration(tmp_path):
                      "terrain_level": np.asarray(state.terrain_level).tolist()}
 
 
+@pytest.mark.slow
 def test_init_carry_starts_each_robot_on_its_saved_tile():
     # Law: fresh robots given tiles stand on exactly those tiles (a resumed run's curriculum
     # goes on from the levels it reached), and tiles of another size or grid are not used.

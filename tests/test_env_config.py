@@ -90,6 +90,7 @@ def test_the_model_fields_reach_the_compiled_model(changed):
     np.testing.assert_allclose(m.body_pos[idx.trunk_body, 2], CHANGED.start_height)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rc", [DEFAULT, CHANGED], ids=["default", "changed"])
 def test_the_control_fields_reach_the_spawn_torques_and_reward(rc, monkeypatch):
     # With the stub physics the PD law is a worked example: the torques written into ctrl at
@@ -121,6 +122,7 @@ def test_the_control_fields_reach_the_spawn_torques_and_reward(rc, monkeypatch):
         assert base_height_cost < -1e-4
 
 
+@pytest.mark.slow
 def test_every_reward_term_is_weighted_by_the_config(monkeypatch):
     # Twice every weight: each logged term doubles, and so does the reward (not clipped at 0).
     _stub_physics(monkeypatch)
@@ -144,6 +146,7 @@ def test_every_reward_term_is_weighted_by_the_config(monkeypatch):
     assert abs(float(s1.reward)) > 1e-6
 
 
+@pytest.mark.slow
 def test_build_model_and_the_env_default_to_the_same_terrain_collision():
     # build_model once defaulted to "feet+legs" while EnvConfig defaulted to "feet".
     def colliding(m):
@@ -158,6 +161,7 @@ def test_build_model_and_the_env_default_to_the_same_terrain_collision():
         colliding(default))
 
 
+@pytest.mark.slow
 def test_actions_are_clipped_to_the_configs_action_clip(monkeypatch):
     # The stub's PD law: tau = kp s clip(a) - kd qd = 40 * 0.25 * 0.2 - 1 * 0.1 = 1.9 (the
     # default clip, 100, leaves the 0.5 action alone: 4.9, the test above).
@@ -168,6 +172,7 @@ def test_actions_are_clipped_to_the_configs_action_clip(monkeypatch):
     np.testing.assert_allclose(nxt.action_history[0], 0.2)
 
 
+@pytest.mark.slow
 def test_the_action_history_holds_the_longest_delay(monkeypatch):
     """A delay needs ``ceil(delay / substeps)`` older actions: a config whose delay range does
     not fit ``action_history_len`` is refused (the lag was once clipped to 2 in silence), and one
@@ -192,6 +197,7 @@ def test_the_action_history_holds_the_longest_delay(monkeypatch):
     np.testing.assert_allclose(taus[3], 4.9, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_the_privileged_inputs_are_scaled_by_the_config(monkeypatch):
     # Force pushes that start at every step (rate dt / interval >= 1) and a 1.5 kg payload.
     _stub_physics(monkeypatch)
@@ -212,6 +218,7 @@ def test_the_privileged_inputs_are_scaled_by_the_config(monkeypatch):
     assert env_lib.EnvConfig().privileged_push_scale_n == randomization.PAPER_PUSH_FORCE_N
 
 
+@pytest.mark.slow
 def test_tracking_sigma_has_one_default_and_reaches_the_tracking_rewards(monkeypatch):
     default = rewards.RewardWeights().tracking_sigma
     for fn in (rewards.tracking_kernel, rewards.lin_vel_tracking, rewards.ang_vel_tracking):

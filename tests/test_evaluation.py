@@ -148,6 +148,7 @@ def test_eval_env_is_the_nominal_robot_with_only_the_chosen_action_delay():
         ev.EvalConfig(action_delay_s=-0.01)
 
 
+@pytest.mark.slow
 def test_set_commands_points_the_command_in_the_robots_frame():
     env, task = ev.make_eval_env(EnvConfig(), SMALL)
     n = 3
@@ -162,6 +163,7 @@ def test_set_commands_points_the_command_in_the_robots_frame():
     np.testing.assert_allclose(np.asarray(state.W_command), want, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_a_policy_that_ignores_commands_moves_the_same_whatever_the_direction(caplog):
     """The standing policy: same robots in every direction, so the same path; its small drift
     while settling projects with opposite signs on opposite commands. A second sweep reuses the
@@ -250,6 +252,7 @@ def test_reward_breakdown_terms_add_up_to_the_reward_of_the_steps_walked():
         ev.reward_breakdown(ev.constant_policy("zero"), base, duration_s=1.0, settle_s=1.0)
 
 
+@pytest.mark.slow
 def test_the_rollout_takes_the_terrain_as_an_argument_not_a_constant():
     """The compiled rollout reads the heightfield from its inputs: no constant in its program is
     anywhere near the grid's size (closing over the environment baked it in as one)."""
@@ -372,6 +375,7 @@ def test_random_heading_robots_face_anywhere_and_are_commanded_along_world_x():
     np.testing.assert_allclose(rate, 0.0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_spawn_heading_of_180_degrees_walks_the_protocol_backwards():
     """``EvalConfig.spawn_heading_deg``: every robot faces the given heading and is commanded
     along world +x, which is straight behind it at 180 degrees; the target heading is the spawn
@@ -398,6 +402,7 @@ def test_a_spawn_heading_of_180_degrees_walks_the_protocol_backwards():
         dataclasses.replace(SMALL, spawn_heading_deg=float("nan"))
 
 
+@pytest.mark.slow
 def test_the_evaluation_keeps_the_heading_commands_the_policy_was_trained_with():
     """The law: a robot that turns ``delta`` away from its spawn heading is commanded back at
     ``-heading_gain x delta`` (legged_gym's play); without heading commands the rate stays 0."""

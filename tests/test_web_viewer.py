@@ -41,6 +41,9 @@ from jaxloco.play._web import (  # noqa: E402
     terrain_patches,
 )
 
+# a committed policy played in C MuJoCo, the example script and a browser: all of it slow
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 FLAT = ROOT / "policies" / "flat-mlp"
 

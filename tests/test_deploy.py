@@ -61,6 +61,7 @@ def _random_observations(n: int, seed: int = 0):
     return proprio, scan, fmap
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("run", [FLAT, ATTENTION], ids=["mlp", "footmap_attention"])
 def test_onnx_equals_jax_policy(run, tmp_path):
     fn, config, _ = export.load_deterministic_policy(run)

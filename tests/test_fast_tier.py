@@ -109,7 +109,9 @@ def test_make_test_fast_deselects_the_slow_marker_and_make_test_runs_everything(
     fast = [ln for ln in _recipe("test-fast") if "pytest" in ln]
     assert len(fast) == 1 and "-m \"not slow\"" in fast[0], fast
     full = [ln for ln in _recipe("test") if "pytest" in ln]
-    assert len(full) == 1 and " -m " not in full[0] and "slow" not in full[0], full
+    assert len(full) == 1, full
+    pytest_args = full[0].split(" pytest ", 1)[1].split()  # `python -m pytest ARGS`
+    assert "-m" not in pytest_args and "slow" not in full[0], full
     # the same lint and the same pytest command, less the marker expression
     assert [ln for ln in _recipe("test-fast") if "ruff" in ln] == \
         [ln for ln in _recipe("test") if "ruff" in ln]

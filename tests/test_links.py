@@ -187,6 +187,7 @@ def test_script_flags_are_read_from_a_command_line():
     assert script_flags("pip install -e .; tensorboard --logdir runs") == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", FLAG_DOCS, ids=[p.relative_to(ROOT).as_posix() for p in FLAG_DOCS])
 def test_every_example_flag_shown_exists(path):
     flags = help_flags()

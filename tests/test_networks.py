@@ -62,6 +62,7 @@ def test_output_shapes_for_any_batch_axes(encoder):
         np.testing.assert_allclose(v_ij, value[i, j], rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("encoder", networks.ENCODERS)
 def test_initial_policy_is_unit_gaussian_around_a_small_mean(encoder):
     _, params, apply = _built(encoder)

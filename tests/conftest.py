@@ -8,12 +8,13 @@ one test) when it
 
 * builds and compiles an MJX environment (``LocomotionEnv``, Playground's Go1), directly or through
   a fixture, or plays a committed policy in one (evaluation, export, sim-to-sim, the viewer);
-* compiles the real training iteration (PPO over the MJX environment, brax's trainer), or runs a
-  notebook, an example script or a README block end to end;
+* compiles a training loop (``training.train``, on ``ToyEnv`` too: the PPO iteration and the
+  network compile for tens of seconds; brax's trainer), or runs a notebook, an example script or
+  a README block end to end;
 * or otherwise takes more than ~10 s on 2 CPU cores (a subprocess that collects the suite,
   several interpreters importing the training stack).
 
-The pure primitives' property tests, the toy-environment training runs, configs, docs and
+The pure primitives' property tests, the small networks, the PPO loss laws, configs, docs and
 packaging checks stay fast; ``tests/test_fast_tier.py`` checks that the fast tier keeps them and
 requests no MJX-environment fixture.
 

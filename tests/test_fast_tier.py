@@ -34,6 +34,8 @@ HEAVY_FIXTURES = {
     ("tests/test_deploy.py", "flat_export"),  # a committed policy exported to ONNX
     ("tests/test_web_viewer.py", "flat"),  # a committed policy and its world in C MuJoCo
     ("tests/test_notebooks.py", "kernel_specs"),  # a Jupyter kernel for the notebook runs
+    ("tests/test_run_faults.py", "base_run"),  # a toy training run (conftest.py)
+    ("tests/test_run_guards.py", "base_run"),
 }
 
 # The property tests of the pure primitives (frames, kinematics, foot map, stability, commands,

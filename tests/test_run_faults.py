@@ -108,6 +108,7 @@ def test_a_section_named_by_its_class_is_that_class_not_a_string():
     assert heading.env.commands.heading == (-3.1416, 3.1416)
 
 
+@pytest.mark.slow
 def test_a_negative_learning_rate_is_refused_before_anything_is_written(tmp_path):
     cfg = dataclasses.replace(toy_config(), ppo=dataclasses.replace(toy_config().ppo,
                                                                     learning_rate=-1.0))
@@ -116,6 +117,7 @@ def test_a_negative_learning_rate_is_refused_before_anything_is_written(tmp_path
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow
 def test_train_cli_bad_value_is_one_line_and_exit_2_in_a_real_process(tmp_path):
     # The end-to-end exit path: no traceback, status 2, nothing created.
     env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_PLATFORMS="cpu")
@@ -152,6 +154,7 @@ def test_resume_of_a_missing_or_empty_dir_names_it(tmp_path, capsys):
     assert "empty: no config.json" in _one_error_line(capsys)
 
 
+@pytest.mark.slow
 def test_resume_with_config_json_missing_invalid_or_a_file_as_run_dir(run, tmp_path, capsys):
     (run / "config.json").write_text("{bad json")
     assert TRAIN.main(["--resume", "--run-dir", str(run)]) == 2
@@ -165,6 +168,7 @@ def test_resume_with_config_json_missing_invalid_or_a_file_as_run_dir(run, tmp_p
     assert f"{a_file}: not a valid config file" in _one_error_line(capsys)
 
 
+@pytest.mark.slow
 def test_a_run_dir_that_is_a_file_or_under_one_is_refused(tmp_path):
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
@@ -185,6 +189,7 @@ def test_evaluate_cli_names_a_missing_run_config_or_csv(tmp_path, capsys):
     assert "missing.csv: no such file" in _one_error_line(capsys)
 
 
+@pytest.mark.slow
 def test_evaluate_terrain_collision_overrides_only_the_collision_of_each_run(run, capsys):
     # law: --terrain-collision replaces the run's terrain_collision and nothing else; an unknown
     # name exits 2 naming the argument
@@ -206,6 +211,7 @@ def test_evaluate_terrain_collision_overrides_only_the_collision_of_each_run(run
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_refused_run_leaves_the_old_config_alone(run):
     before = (run / "config.json").read_text()
     other = toy_config(iterations=4, checkpoint_every=2, seed=5)
@@ -214,6 +220,7 @@ def test_a_refused_run_leaves_the_old_config_alone(run):
     assert (run / "config.json").read_text() == before
 
 
+@pytest.mark.slow
 def test_a_new_learning_rate_on_resume_is_used(run):
     # was: the checkpoint's learning rate was kept while config.json recorded the new one
     cfg = toy_config(iterations=5, checkpoint_every=2)
@@ -224,6 +231,7 @@ def test_a_new_learning_rate_on_resume_is_used(run):
     assert config_lib.load_config(run).ppo.learning_rate == 1e-4
 
 
+@pytest.mark.slow
 def test_a_change_that_cannot_apply_on_resume_is_refused_and_not_recorded(run):
     before = (run / "config.json").read_text()
     for cfg, match in (
@@ -243,6 +251,7 @@ def test_a_change_that_cannot_apply_on_resume_is_refused_and_not_recorded(run):
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_resume_skips_a_truncated_newest_checkpoint(run, capsys):
     _truncate_data(run, 4)
     result = training.train(toy_config(iterations=5, checkpoint_every=2), run, resume=True,
@@ -271,6 +280,7 @@ def test_a_failed_reads_late_reports_are_dropped_and_others_kept():
     assert not checkpoint._is_failed_read_report(report(RuntimeError("real"), "<object f>"))
 
 
+@pytest.mark.slow
 def test_evaluation_loading_skips_a_damaged_checkpoint_unless_asked_for_it(run, capsys):
     shutil.rmtree(run / "checkpoints" / "4" / "train_state")  # partly deleted
     state, step = checkpoint.restore_train_state(run)  # no environment, no obs_example
@@ -281,6 +291,7 @@ def test_evaluation_loading_skips_a_damaged_checkpoint_unless_asked_for_it(run, 
         checkpoint.restore_train_state(run, step=4)
 
 
+@pytest.mark.slow
 def test_resume_from_a_given_step(run, capsys):
     result = training.train(toy_config(iterations=3, checkpoint_every=2), run, resume_from=2,
                             progress=False, env=ToyEnv())
@@ -292,6 +303,7 @@ def test_resume_from_a_given_step(run, capsys):
                        env=ToyEnv())
 
 
+@pytest.mark.slow
 def test_resume_truncates_a_partial_last_metrics_line(run, capsys):
     with (run / "metrics.jsonl").open("a") as f:
         f.write('{"iteration": 4, "env_st')  # a full disk or a power cut mid-write
@@ -318,6 +330,7 @@ def _assert_same_params(a, b) -> None:
         np.testing.assert_array_equal(x, y)
 
 
+@pytest.mark.slow
 def test_a_policy_only_checkpoint_resumes_and_loads_without_an_environment(policy):
     policy, state, _, _ = policy
     loaded, got = checkpoint.restore_train_state(policy)  # from the recorded observation spec
@@ -328,6 +341,7 @@ def test_a_policy_only_checkpoint_resumes_and_loads_without_an_environment(polic
     assert result.iterations == 5 and int(result.carry.train_state.step) == int(state.step) + 1
 
 
+@pytest.mark.slow
 def test_save_policy_refuses_an_occupied_directory_and_overwrite_replaces_it(policy, tmp_path):
     # Law: a policy directory holds exactly the policy last saved into it, never an older one
     # beside a newer config (orbax alone skips a step that exists, and one older than the last).
@@ -346,6 +360,7 @@ def test_save_policy_refuses_an_occupied_directory_and_overwrite_replaces_it(pol
         checkpoint.save_policy(tmp_path / "other", state, -1)
 
 
+@pytest.mark.slow
 def test_a_checkpoint_of_renamed_parameters_is_refused_naming_the_first(policy, tmp_path,
                                                                        monkeypatch):
     # Arrays are stored by position: a network whose layers were renamed but keep their shapes

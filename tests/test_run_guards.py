@@ -82,6 +82,7 @@ def test_the_lock_is_exclusive_and_released_on_exit(tmp_path):
         pass
 
 
+@pytest.mark.slow
 def test_a_second_training_of_a_run_in_progress_is_refused_naming_the_holder(run, tmp_path,
                                                                             capsys):
     # was: a second start 8 s after the first (still compiling, no checkpoint yet) ran to the
@@ -107,6 +108,7 @@ def test_a_second_training_of_a_run_in_progress_is_refused_naming_the_holder(run
     assert rundir.holder(run) is None  # a terminated holder released it
 
 
+@pytest.mark.slow
 def test_a_lock_left_by_a_killed_run_is_taken_over_with_one_line(tmp_path, capsys):
     d = tmp_path / "run"
     holder = _Holder(d)
@@ -120,6 +122,7 @@ def test_a_lock_left_by_a_killed_run_is_taken_over_with_one_line(tmp_path, capsy
     assert not (d / rundir.LOCK_NAME).exists()  # released at the end of the run
 
 
+@pytest.mark.slow
 def test_loading_a_run_being_trained_reads_its_newest_complete_checkpoint_and_says_so(run,
                                                                                        capsys):
     partial = run / "checkpoints" / "6.orbax-checkpoint-tmp"  # a save under way
@@ -164,6 +167,7 @@ def test_is_disk_full_knows_a_write_that_ran_out_of_space(error, full):
     assert rundir.is_disk_full(error) is full
 
 
+@pytest.mark.slow
 def test_a_full_disk_during_a_checkpoint_save_stops_with_one_line_and_resumes(run, monkeypatch):
     # was: rc 1 and 224 lines of log with three tracebacks ending in orbax's RESOURCE_EXHAUSTED
     real = checkpoint.save_carry
@@ -193,6 +197,7 @@ def test_a_full_disk_during_a_checkpoint_save_stops_with_one_line_and_resumes(ru
     assert result.iterations == 10 and len(result.history) == 4  # 6 -> 10
 
 
+@pytest.mark.slow
 def test_a_full_disk_while_writing_metrics_names_metrics_and_the_last_checkpoint(run,
                                                                                  monkeypatch):
     real_open = Path.open
@@ -209,6 +214,7 @@ def test_a_full_disk_while_writing_metrics_names_metrics_and_the_last_checkpoint
                        progress=False, env=ToyEnv())
 
 
+@pytest.mark.slow
 def test_a_full_disk_in_tensorboards_writer_thread_is_the_same_one_line(run, monkeypatch,
                                                                         capsys):
     from tensorboardX import record_writer
@@ -239,6 +245,7 @@ def test_the_train_cli_turns_a_full_disk_into_one_error_line_and_exit_2(tmp_path
     assert line.startswith("error: the disk is full: saving checkpoint 8")
 
 
+@pytest.mark.slow
 def test_a_real_small_filesystem_that_fills_gives_one_line(tmp_path):
     """The full path, orbax's writer threads included, on a 600 KB tmpfs filled to about 250 KB
     free; needs a machine that lets this process mount one (root with CAP_SYS_ADMIN)."""
@@ -294,6 +301,7 @@ def _metrics_rows(run_dir: Path) -> int:
     return len(path.read_text().splitlines()) if path.exists() else 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_stop_signal_finishes_the_iteration_checkpoints_and_exits_128_plus_it(tmp_path, sig):
     # law: on SIGTERM / SIGINT a run ends after the iteration under way with a checkpoint of

@@ -256,6 +256,7 @@ def test_episode_return_is_the_sum_of_the_episode_rewards():
     assert float(m["episode/return"]) == pytest.approx(float(m["reward/total"]) * 8, rel=1e-5)
 
 
+@pytest.mark.slow
 def test_toy_training_improves_reward(tmp_path):
     cfg = toy_config(num_envs=64, rollout_steps=16, iterations=30, checkpoint_every=30)
     result = training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
@@ -270,6 +271,7 @@ def test_toy_training_improves_reward(tmp_path):
     assert result.compile_s > 0 and result.steps_per_s > 0
 
 
+@pytest.mark.slow
 def test_a_run_logs_the_curriculum_per_terrain_type(tmp_path):
     """metrics.jsonl and TensorBoard get the mean level of each terrain type (the two ``flat``
     columns pooled) and the share of its resets promoted / demoted; the figure draws them."""
@@ -295,6 +297,7 @@ def test_a_run_logs_the_curriculum_per_terrain_type(tmp_path):
     assert int.from_bytes(header[16:20], "big") == 4 * 450  # reward, length, level, by type
 
 
+@pytest.mark.slow
 def test_wandb_logs_the_scalars_of_metrics_jsonl_and_the_learning_curve(tmp_path, monkeypatch):
     # law: with loggers ("tensorboard", "wandb") W&B receives, at step = iteration, exactly the
     # finite scalars each metrics.jsonl row holds (and TensorBoard still writes); the run ends
@@ -401,6 +404,7 @@ def test_two_devices_give_the_single_device_update():
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_resume_gives_the_same_next_iteration(tmp_path):
     cfg = toy_config(iterations=4, checkpoint_every=2)
     full = training.train(cfg, tmp_path / "full", progress=False, env=ToyEnv())
@@ -418,6 +422,7 @@ def test_resume_gives_the_same_next_iteration(tmp_path):
     assert [json.loads(ln)["iteration"] for ln in lines] == [0, 1, 2, 3]
 
 
+@pytest.mark.slow
 def test_fresh_run_refuses_a_directory_with_checkpoints(tmp_path):
     cfg = toy_config(iterations=2, checkpoint_every=2)
     training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
@@ -425,6 +430,7 @@ def test_fresh_run_refuses_a_directory_with_checkpoints(tmp_path):
         training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())
 
 
+@pytest.mark.slow
 def test_an_iteration_larger_than_the_device_fails_before_it_runs_naming_the_remedies(
         tmp_path, monkeypatch):
     # The compiled iteration's temporary buffers are checked against what the device holds:
@@ -453,6 +459,7 @@ def test_check_memory_suggests_enough_slices(need_gb, limit_gb, chunks, monkeypa
     training.check_memory(analysis, device)  # exactly fits
 
 
+@pytest.mark.slow
 def test_nan_guard_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     # Rollouts of 8 steps; the reward turns NaN at step 20, i.e. in iteration 2 (steps 17..24).
     cfg = toy_config(iterations=6, checkpoint_every=5)
@@ -470,6 +477,7 @@ def test_nan_guard_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     chex.assert_trees_all_equal(state.params, result.carry.train_state.params)
 
 
+@pytest.mark.slow
 def test_stage_two_switches_the_entropy_coefficient(tmp_path):
     cfg = toy_config(iterations=3, stage2_iteration=2, checkpoint_every=3)
     result = training.train(cfg, tmp_path / "run", progress=False, env=ToyEnv())

@@ -33,6 +33,7 @@ def dummy_rows():
             for name in ("zero", "fold")}
 
 
+@pytest.mark.slow
 def test_standing_still_survives_without_success(dummy_rows):
     (row,) = dummy_rows["zero"]
     assert row["protocol"] == "terrain" and row["terrain"] == "smooth" and row["n"] == 4
@@ -41,6 +42,7 @@ def test_standing_still_survives_without_success(dummy_rows):
     assert np.isfinite(row["power"]) and row["tracking_error"] > 0.5  # commanded 1 m/s, ~0 done
 
 
+@pytest.mark.slow
 def test_folding_the_legs_falls(dummy_rows):
     (row,) = dummy_rows["fold"]
     assert row["survival"] == 0.0 and row["success"] == 0.0
@@ -147,6 +149,7 @@ def test_eval_env_is_the_nominal_robot_with_only_the_chosen_action_delay():
         ev.EvalConfig(action_delay_s=-0.01)
 
 
+@pytest.mark.slow
 def test_set_commands_points_the_command_in_the_robots_frame():
     env, task = ev.make_eval_env(EnvConfig(), SMALL)
     n = 3
@@ -161,6 +164,7 @@ def test_set_commands_points_the_command_in_the_robots_frame():
     np.testing.assert_allclose(np.asarray(state.W_command), want, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_a_policy_that_ignores_commands_moves_the_same_whatever_the_direction(caplog):
     """The standing policy: same robots in every direction, so the same path; its small drift
     while settling projects with opposite signs on opposite commands. A second sweep reuses the
@@ -188,6 +192,7 @@ def test_a_policy_that_ignores_commands_moves_the_same_whatever_the_direction(ca
         assert 0.2 < r["base_z"] < 0.45  # standing on its legs
 
 
+@pytest.mark.slow
 def test_a_policy_that_does_not_move_keeps_the_heading_error_it_was_given():
     """heading_response's law: the standing policy never turns, so each robot's heading error
     stays the offset it was commanded (to the drift of settling on its legs); the zero offset
@@ -214,6 +219,7 @@ def test_heading_response_refuses_a_run_without_heading_commands():
         ev.heading_response(ev.constant_policy("zero"), EnvConfig(), velocity=-1.0)
 
 
+@pytest.mark.slow
 def test_reward_breakdown_terms_add_up_to_the_reward_of_the_steps_walked():
     """reward_breakdown's law: with the clip at 0 off, the reward per step walked is the sum of
     its weighted terms per step walked, at every heading; a standing robot stays on its spot,
@@ -247,6 +253,7 @@ def test_reward_breakdown_terms_add_up_to_the_reward_of_the_steps_walked():
         ev.reward_breakdown(ev.constant_policy("zero"), base, duration_s=1.0, settle_s=1.0)
 
 
+@pytest.mark.slow
 def test_the_rollout_takes_the_terrain_as_an_argument_not_a_constant():
     """The compiled rollout reads the heightfield from its inputs: no constant in its program is
     anywhere near the grid's size (closing over the environment baked it in as one)."""
@@ -348,6 +355,7 @@ def test_plot_writes_a_png(tmp_path):
     assert (tmp_path / "success.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_random_heading_robots_face_anywhere_and_are_commanded_along_world_x():
     """``EvalConfig.random_heading``: spawn headings spread over the circle; the protocol's
     command (as its rollout sets it) is still 1 m/s along world +x, and with the heading
@@ -370,6 +378,7 @@ def test_random_heading_robots_face_anywhere_and_are_commanded_along_world_x():
     np.testing.assert_allclose(rate, 0.0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_spawn_heading_of_180_degrees_walks_the_protocol_backwards():
     """``EvalConfig.spawn_heading_deg``: every robot faces the given heading and is commanded
     along world +x, which is straight behind it at 180 degrees; the target heading is the spawn
@@ -396,6 +405,7 @@ def test_a_spawn_heading_of_180_degrees_walks_the_protocol_backwards():
         dataclasses.replace(SMALL, spawn_heading_deg=float("nan"))
 
 
+@pytest.mark.slow
 def test_the_evaluation_keeps_the_heading_commands_the_policy_was_trained_with():
     """The law: a robot that turns ``delta`` away from its spawn heading is commanded back at
     ``-heading_gain x delta`` (legged_gym's play); without heading commands the rate stays 0."""

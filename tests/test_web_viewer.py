@@ -42,6 +42,9 @@ from jaxloco.play._web import (  # noqa: E402
 )
 from jaxloco.policy import Policy  # noqa: E402
 
+# a committed policy played in C MuJoCo, the example script and a browser: all of it slow
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 FLAT = ROOT / "policies" / "flat-mlp"
 

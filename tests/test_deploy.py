@@ -288,6 +288,7 @@ def test_bad_policy_path_names_the_argument(tmp_path):
         play.PolicySpec.from_metadata({"format": "something else"})
 
 
+@pytest.mark.slow
 def test_the_one_loader_reads_an_export_or_a_checkpoint(flat_export, tmp_path):
     """``jaxloco.policy.load_policy``: a directory that holds both (``jaxloco-export --onnx``) is
     read as the checkpoint by default, as the export with ``prefer="onnx"``; both describe the

@@ -60,7 +60,7 @@ DISTRIBUTION = {
 
 # Files whose imports need the ``deploy`` extra (ONNX export and playback) beyond ``train``
 # (paths relative to the repository; a directory covers everything under it).
-DEPLOY_FILES = ("jaxloco/export.py", "jaxloco/play",
+DEPLOY_FILES = ("jaxloco/export.py", "jaxloco/play", "jaxloco/policy.py",
                 "tests/test_deploy.py")
 # ... and those that need the ``interop`` extra (MuJoCo Playground, brax)
 INTEROP_FILES = ("jaxloco/interop", "examples/playground_cop.py", "tests/test_interop.py")

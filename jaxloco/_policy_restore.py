@@ -44,6 +44,35 @@ def _floats(x) -> list[float]:
     return [float(v) for v in np.asarray(x, np.float64).reshape(-1)]
 
 
+def _inputs_meta() -> dict[str, Any]:
+    """The three inputs of the graph: shapes (``B`` the batch), frames, the proprio layout."""
+    return {
+        "proprio": {"shape": ["B", PROPRIO_DIM], "layout": deployment.proprio_layout()},
+        "scan_xyz": {
+            "shape": ["B", *SCAN_SHAPE, 3],
+            "meaning": "m, yaw frame Y_ (x forward, y left, z up), relative to the base: "
+            "(scan x, scan y, terrain height - base height); axis 1 along xs, axis 2 along ys",
+        },
+        "footmap": {
+            "shape": ["B", *SCAN_SHAPE, NUM_FEET],
+            "meaning": "weight * exp(-|grid_xy - Y_foot_xy|^2 / (2 sigma^2)) per foot FR, FL, "
+            "RR, RL; feet from forward kinematics of the measured joint angles",
+        },
+    }
+
+
+def _command_meta(commands) -> dict[str, Any]:
+    """The command the policy was trained to follow: mode and ranges (m/s, rad/s, rad)."""
+    return {
+        "mode": commands.mode,
+        "heading": None if commands.heading is None else list(commands.heading),
+        "heading_gain": commands.heading_gain,
+        "yaw_rate": list(commands.yaw_rate),
+        "lin_vel_x": list(commands.lin_vel_x),
+        "lin_vel_y": list(commands.lin_vel_y),
+    }
+
+
 def policy_metadata(config: TrainConfig, source: dict | None = None) -> dict[str, Any]:
     """Everything outside the ONNX graph that running the policy needs, as a JSON-able dict.
 
@@ -64,39 +93,19 @@ def policy_metadata(config: TrainConfig, source: dict | None = None) -> dict[str
     env = config.env
     rc, fm, s = env.robot, env.footmap, env.obs_scales
     xs, ys = (np.asarray(a, np.float64) for a in fm.axes())
-    layout = deployment.proprio_layout()
     g = A1_GEOMETRY
     return {
         "format": deployment.FORMAT,
         "source": dict(source or {}),
         "encoder": config.network.encoder,
-        "inputs": {
-            "proprio": {"shape": ["B", PROPRIO_DIM], "layout": layout},
-            "scan_xyz": {
-                "shape": ["B", *SCAN_SHAPE, 3],
-                "meaning": "m, yaw frame Y_ (x forward, y left, z up), relative to the base: "
-                "(scan x, scan y, terrain height - base height); axis 1 along xs, axis 2 along ys",
-            },
-            "footmap": {
-                "shape": ["B", *SCAN_SHAPE, NUM_FEET],
-                "meaning": "weight * exp(-|grid_xy - Y_foot_xy|^2 / (2 sigma^2)) per foot FR, FL, "
-                "RR, RL; feet from forward kinematics of the measured joint angles",
-            },
-        },
+        "inputs": _inputs_meta(),
         "output": {"name": deployment.OUTPUT_NAME, "shape": ["B", config.network.action_dim]},
         "normalizer": "inside the graph: feed raw observations",
         "obs_scales": {
             "lin_vel": s.lin_vel, "ang_vel": s.ang_vel, "dof_pos": s.dof_pos,
             "dof_vel": s.dof_vel, "command": list(s.command),
         },
-        "command": {
-            "mode": env.commands.mode,
-            "heading": None if env.commands.heading is None else list(env.commands.heading),
-            "heading_gain": env.commands.heading_gain,
-            "yaw_rate": list(env.commands.yaw_rate),
-            "lin_vel_x": list(env.commands.lin_vel_x),
-            "lin_vel_y": list(env.commands.lin_vel_y),
-        },
+        "command": _command_meta(env.commands),
         "joint_names": list(robot.JOINT_NAMES),
         "actuator_names": [n[: -len("_joint")] for n in robot.JOINT_NAMES],
         "foot_order": list(LEG_NAMES),

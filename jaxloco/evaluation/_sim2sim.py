@@ -22,6 +22,40 @@ from jaxloco.policy import Policy, load_policy
 __all__ = ["compare_with_mjx", "compare_grid"]
 
 
+def _spawned(env, task, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``qpos (N, nq)`` and ``W_command (N, 3)`` (float64) of the robots ``run_robots`` spawns:
+    robot ``i`` with key ``fold_in(PRNGKey(seed), i)`` on column ``task.column[i]``, row 0, its
+    command set to ``task.velocity[i]``."""
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(seed), i))(
+        jnp.arange(task.column.shape[0]))
+    col = jnp.asarray(task.column)
+    state = jax.jit(jax.vmap(env.reset_at))(keys, col, jnp.zeros_like(col))
+    state = set_commands(env, state, jnp.asarray(task.velocity))
+    return np.asarray(state.data.qpos, np.float64), np.asarray(state.W_command, np.float64)
+
+
+def _c_mujoco_walk(sim, steps: int, success_distance: float) -> dict[str, Any]:
+    """Run ``sim`` (a ``play.Simulation``) for ``steps`` control steps; its robots' success,
+    falls and mean distance (m), the falls by reason, the leg touches and the wall time (s)."""
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.step()
+    wall = time.perf_counter() - t0
+    res = sim.results()
+    dist = np.array([r["distance_m"] for r in res])
+    fell = np.array([r["fell"] for r in res])
+    reasons: dict[str, int] = {}
+    touches: dict[str, int] = {}
+    for r in res:
+        if r["fell"]:
+            reasons[r["fell_reason"]] = reasons.get(r["fell_reason"], 0) + 1
+        if r["leg_touch"]:
+            touches[r["leg_touch"]] = touches.get(r["leg_touch"], 0) + 1
+    return {"success": float(np.mean(~fell & (dist > success_distance))),
+            "fell": float(fell.mean()), "distance_m": float(dist.mean()),
+            "fall_reasons": reasons, "leg_touches": touches, "wall_s": wall}
+
+
 def compare_grid(
     run_dir: str | Path,
     c_policy: Policy | None = None,
@@ -72,36 +106,15 @@ def compare_grid(
     mjx_wall = time.perf_counter() - t0
     mjx_ok = ~out.terminated & ~out.base_contact & (out.distance > success_distance)
 
-    # the robots of run_robots: key fold_in(PRNGKey(seed), i), column task.column[i], row 0
-    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(seed), i))(
-        jnp.arange(task.column.shape[0]))
-    col = jnp.asarray(task.column)
-    state = jax.jit(jax.vmap(env.reset_at))(keys, col, jnp.zeros_like(col))
-    state = set_commands(env, state, jnp.asarray(task.velocity))
-    qpos0 = np.asarray(state.data.qpos, np.float64)
-    W_cmd = np.asarray(state.W_command, np.float64)
+    qpos0, W_cmd = _spawned(env, task, seed)
 
     c_policy = policy if c_policy is None else c_policy  # the run's, through JAX, by default
     spec = play.PolicySpec.from_metadata(policy.meta)  # export.policy_metadata(config)
     rows = []
     for g, (terrain, level, v) in enumerate(task.groups):
         robots = task.group == g
-        t0 = time.perf_counter()
         sim = play.Simulation(c_policy, spec, env.mj_model, qpos0[robots], W_cmd[robots],
                          native_ccd=native_ccd)
-        for _ in range(steps):
-            sim.step()
-        mj_wall = time.perf_counter() - t0
-        res = sim.results()
-        dist = np.array([r["distance_m"] for r in res])
-        fell = np.array([r["fell"] for r in res])
-        reasons: dict[str, int] = {}
-        touches: dict[str, int] = {}
-        for r in res:
-            if r["fell"]:
-                reasons[r["fell_reason"]] = reasons.get(r["fell_reason"], 0) + 1
-            if r["leg_touch"]:
-                touches[r["leg_touch"]] = touches.get(r["leg_touch"], 0) + 1
         row = {
             "run": str(run_dir), "terrain": terrain, "level": int(level),
             "num_robots": int(robots.sum()), "duration_s": duration_s, "velocity": float(v),
@@ -109,9 +122,7 @@ def compare_grid(
             "mjx": {"success": float(mjx_ok[robots].mean()),
                     "fell": float(out.terminated[robots].mean()),
                     "distance_m": float(out.distance[robots].mean()), "wall_s": mjx_wall},
-            "mujoco": {"success": float(np.mean(~fell & (dist > success_distance))),
-                       "fell": float(fell.mean()), "distance_m": float(dist.mean()),
-                       "fall_reasons": reasons, "leg_touches": touches, "wall_s": mj_wall},
+            "mujoco": _c_mujoco_walk(sim, steps, success_distance),
         }
         rows.append(row)
         if on_cell is not None:
